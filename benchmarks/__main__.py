@@ -1,0 +1,56 @@
+"""Run benchmarks and render BENCHMARKS.md.
+
+    python -m benchmarks                 # every benchmarks/bench_*.py
+    python -m benchmarks quality control # only these (name after 'bench_')
+    python -m benchmarks --quick         # small sizes (smoke run)
+    python -m benchmarks --render        # only re-render BENCHMARKS.md
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+import traceback
+from pathlib import Path
+
+from benchmarks import _harness
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m benchmarks")
+    ap.add_argument("names", nargs="*", help="benchmark names (bench_<name>.py); default all")
+    ap.add_argument("--quick", action="store_true", help="small sizes for a smoke run")
+    ap.add_argument("--render", action="store_true", help="only render BENCHMARKS.md from stored results")
+    ap.add_argument("--x64", action="store_true", help="enable jax_enable_x64 for the run")
+    args = ap.parse_args(argv)
+    if args.x64:
+        import jax
+
+        jax.config.update("jax_enable_x64", True)
+    if not args.render:
+        here = Path(__file__).parent
+        names = args.names or sorted(p.stem[len("bench_"):] for p in here.glob("bench_*.py"))
+        failed = []
+        for name in names:
+            mod = importlib.import_module(f"benchmarks.bench_{name}")
+            cmd = "python -m benchmarks " + " ".join(([name]) + (["--quick"] if args.quick else []) + (["--x64"] if args.x64 else []))
+            print(f"== {name}", flush=True)
+            try:
+                res = mod.run(quick=args.quick)
+            except Exception:  # noqa: BLE001
+                traceback.print_exc()
+                failed.append(name)
+                continue
+            if args.quick:
+                print(res)
+                continue
+            print("saved", _harness.save(name, res, cmd), flush=True)
+        if failed:
+            print("failed:", ", ".join(failed), file=sys.stderr)
+    _harness.render()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,42 @@
+"""The ``mrjax`` command line. Each subpackage registers its own subcommands."""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+
+# (module, attribute) pairs: each ``register(subparsers)`` adds subcommands.
+_REGISTRARS = [
+    "mrjax.quality._cli",
+    "mrjax.sim._cli",
+    "mrjax.coordination._cli",
+    "mrjax.control._cli",
+]
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="mrjax", description=__doc__)
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    for mod_name in _REGISTRARS:
+        try:
+            mod = importlib.import_module(mod_name)
+        except ModuleNotFoundError as e:
+            if e.name != mod_name:
+                raise
+            continue
+        mod.register(sub)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if not getattr(args, "func", None):
+        parser.print_help()
+        return 2
+    return int(args.func(args) or 0)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,1 @@
+"""mrjax.control (work in progress)."""

@@ -1,0 +1,1 @@
+"""mrjax.coordination (work in progress)."""

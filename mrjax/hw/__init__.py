@@ -1,0 +1,1 @@
+"""mrjax.hw (work in progress)."""

@@ -1,0 +1,1 @@
+"""mrjax.kinematics (work in progress)."""

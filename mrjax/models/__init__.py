@@ -1,0 +1,1 @@
+"""mrjax.models (work in progress)."""

@@ -1,0 +1,1 @@
+"""mrjax.planning (work in progress)."""

@@ -1,0 +1,1 @@
+"""mrjax.sim (work in progress)."""
