@@ -1,1 +1,27 @@
-"""mrjax.models (work in progress)."""
+"""Hand, object and arm models written from published dimensions (data/)."""
+
+from __future__ import annotations
+
+
+def load_hand(name: str, **kwargs):
+    """Load a hand embodiment (``"barrett"`` or ``"jaco"``); see ``mrjax.models._hands``."""
+    from mrjax.models._hands import load_hand as _load
+
+    return _load(name, **kwargs)
+
+
+def load_object(name: str, **kwargs):
+    """Load an object model (box, cylinder, sphere, aeroplane, household, scanned); see ``mrjax.models._objects``."""
+    from mrjax.models._objects import load_object as _load
+
+    return _load(name, **kwargs)
+
+
+def list_objects() -> list[str]:
+    """Names accepted by :func:`load_object`."""
+    from mrjax.models._objects import list_objects as _list
+
+    return _list()
+
+
+__all__ = ["load_hand", "load_object", "list_objects"]

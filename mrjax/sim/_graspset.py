@@ -1,0 +1,35 @@
+"""GraspSet: one hand's closed grasps on one object (the sim stage's output)."""
+
+from __future__ import annotations
+
+import jax
+import jax_dataclasses as jdc
+from jaxtyping import Array, Bool, Float
+
+from mrjax.quality._containers import ContactSet
+
+
+@jdc.pytree_dataclass
+class GraspSet:
+    """Closed grasps of one hand on one object, all in the object (COM) frame.
+
+    Attributes:
+        poses: ``(G, 7)`` final palm pose (position, quaternion wxyz) after approach.
+        joints: ``(G, J)`` final hand joint angles [rad].
+        contacts: ``ContactSet`` with leading axis G, padded to C contacts.
+        preshape: ``(G, P)`` pre-shape used for each hypothesis.
+        ok: ``(G,)`` bool, False where the closing failed (e.g. hand started
+            in collision, no contact reached).
+        embodiment: static hand name.
+    """
+
+    poses: Float[Array, "G 7"]
+    joints: Float[Array, "G J"]
+    contacts: ContactSet
+    preshape: Float[Array, "G P"]
+    ok: Bool[Array, "G"]
+    embodiment: jdc.Static[str]
+
+    @property
+    def n(self) -> int:
+        return int(self.poses.shape[0])
