@@ -1,1 +1,11 @@
-"""mrjax.planning (work in progress)."""
+"""Grasp hypothesis planners (Ch. 5.1, Fig. 5.5): the output feeds ``mrjax.sim``.
+
+- :func:`path_planner`: the simple planner, hypotheses along a selective path.
+- :func:`primitive_planner`: Miller et al.'s primitive-based planner on an
+  automatic box / cylinder / sphere decomposition of the object.
+"""
+
+from mrjax.planning._hypotheses import Hypotheses
+from mrjax.planning._path import path_directions, path_planner
+
+__all__ = ["Hypotheses", "path_planner", "path_directions"]

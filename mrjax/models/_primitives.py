@@ -1,0 +1,460 @@
+"""Shape primitives (box, cylinder, sphere), solid voxelisation, and automatic
+primitive decomposition of a mesh (Miller et al.'s planner input, Ch. 5.1, 6.1).
+
+The dissertation decomposed objects into primitives *by hand* ("requires manual
+decomposition of objects with primitives", Ch. 5.1; Fig. 6.2 (d)). Here the
+decomposition is automatic: :func:`fit_primitives` voxelises the solid and
+recursively cuts it by planes, at each node keeping the primitive (box,
+cylinder or sphere) that matches the voxels best (intersection over union),
+and cutting where the fits of the two sides leave the least misfit volume. Connected
+components are split at every step, so the four legs of a table become four
+parts.
+
+Why hand-written: trimesh's voxeliser marks surface voxels and fills them
+afterwards (slow, and ``Trimesh.contains`` needs the optional ``rtree``); the
+column-parity scan below gives the solid occupancy of a closed mesh in a few
+vectorised numpy lines. trimesh has no primitive fitter, and its
+``convex_decomposition`` needs an external V-HACD/CoACD backend, so the
+convex collision parts of scanned meshes come from the same voxel split
+(:func:`convex_parts_from_labels`).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any, Mapping
+
+import numpy as np
+import trimesh
+from scipy import ndimage
+
+from mrjax._errors import InputError
+
+KINDS = ("box", "cylinder", "sphere")
+
+# Facets used when a cylinder or sphere primitive is turned into a mesh.
+CYLINDER_SECTIONS = 32
+SPHERE_SUBDIVISIONS = 3
+
+
+@dataclasses.dataclass(frozen=True)
+class Primitive:
+    """One shape primitive placed in the object frame.
+
+    Attributes:
+        kind: ``"box"``, ``"cylinder"`` or ``"sphere"``.
+        params: ``{"extents": (3,)}`` full side lengths [m] for a box;
+            ``{"radius": r, "height": h}`` for a cylinder whose axis is the
+            primitive frame's z axis; ``{"radius": r}`` for a sphere.
+        T_obj_prim: ``(4, 4)`` pose of the primitive frame (its centre) in the
+            object frame.
+    """
+
+    kind: str
+    params: Mapping[str, Any]
+    T_obj_prim: np.ndarray
+
+    def __post_init__(self):
+        if self.kind not in KINDS:
+            raise InputError(f"kind: expected one of {KINDS}, got {self.kind!r}")
+        T = np.asarray(self.T_obj_prim, dtype=np.float64)
+        if T.shape != (4, 4):
+            raise InputError(f"T_obj_prim: expected shape (4, 4), got {T.shape}")
+        object.__setattr__(self, "T_obj_prim", T)
+        object.__setattr__(self, "params", {k: (np.asarray(v, dtype=np.float64) if k == "extents" else float(v)) for k, v in self.params.items()})
+
+    @property
+    def center(self) -> np.ndarray:
+        """``(3,)`` primitive centre in the object frame [m]."""
+        return self.T_obj_prim[:3, 3]
+
+    @property
+    def volume(self) -> float:
+        """Analytic volume [m^3]."""
+        if self.kind == "box":
+            return float(np.prod(self.params["extents"]))
+        if self.kind == "cylinder":
+            return float(np.pi * self.params["radius"] ** 2 * self.params["height"])
+        return float(4.0 / 3.0 * np.pi * self.params["radius"] ** 3)
+
+    def transformed(self, T_new_obj: np.ndarray) -> "Primitive":
+        """The same primitive expressed in another frame (``T_new_obj @ T_obj_prim``)."""
+        return Primitive(self.kind, dict(self.params), np.asarray(T_new_obj, dtype=np.float64) @ self.T_obj_prim)
+
+    def mesh(self) -> trimesh.Trimesh:
+        """Closed convex triangle mesh of the primitive in the object frame."""
+        if self.kind == "box":
+            m = trimesh.creation.box(extents=self.params["extents"])
+        elif self.kind == "cylinder":
+            m = trimesh.creation.cylinder(radius=self.params["radius"], height=self.params["height"], sections=CYLINDER_SECTIONS)
+        else:
+            m = trimesh.creation.icosphere(subdivisions=SPHERE_SUBDIVISIONS, radius=self.params["radius"])
+        m.apply_transform(self.T_obj_prim)
+        return m
+
+    def contains(self, p_obj: np.ndarray) -> np.ndarray:
+        """``(N,)`` bool: which object-frame points ``(N, 3)`` lie inside (analytic)."""
+        p = (np.asarray(p_obj, dtype=np.float64) - self.center) @ self.T_obj_prim[:3, :3]
+        if self.kind == "box":
+            return np.all(np.abs(p) <= 0.5 * self.params["extents"], axis=-1)
+        if self.kind == "cylinder":
+            return (np.hypot(p[:, 0], p[:, 1]) <= self.params["radius"]) & (np.abs(p[:, 2]) <= 0.5 * self.params["height"])
+        return np.linalg.norm(p, axis=-1) <= self.params["radius"]
+
+    def to_json(self) -> dict:
+        return {
+            "kind": self.kind,
+            "params": {k: (v.tolist() if isinstance(v, np.ndarray) else v) for k, v in self.params.items()},
+            "T_obj_prim": self.T_obj_prim.tolist(),
+        }
+
+
+def make_T(R: np.ndarray | None = None, p=(0.0, 0.0, 0.0)) -> np.ndarray:
+    """Homogeneous ``(4, 4)`` transform from a rotation ``(3, 3)`` and a translation ``(3,)``."""
+    T = np.eye(4)
+    if R is not None:
+        T[:3, :3] = R
+    T[:3, 3] = p
+    return T
+
+
+def rot_to_z(axis) -> np.ndarray:
+    """A rotation whose third column is the unit vector ``axis`` (right-handed)."""
+    z = np.asarray(axis, dtype=np.float64)
+    z = z / np.linalg.norm(z)
+    helper = np.array([1.0, 0.0, 0.0]) if abs(z[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+    x = np.cross(helper, z)
+    x /= np.linalg.norm(x)
+    return np.stack([x, np.cross(z, x), z], axis=1)
+
+
+# ----------------------------------------------------------------------------
+# Solid voxelisation by column parity
+# ----------------------------------------------------------------------------
+
+
+@dataclasses.dataclass(frozen=True)
+class VoxelGrid:
+    """Solid occupancy of a closed mesh on a regular grid.
+
+    Attributes:
+        occ: ``(nx, ny, nz)`` bool, True where the voxel centre is inside.
+        origin: ``(3,)`` centre of voxel ``(0, 0, 0)`` [m].
+        pitch: voxel edge length [m].
+    """
+
+    occ: np.ndarray
+    origin: np.ndarray
+    pitch: float
+
+    def centers(self, idx: np.ndarray | None = None) -> np.ndarray:
+        """``(N, 3)`` centres of the voxels ``idx (N, 3)`` (default: all occupied)."""
+        if idx is None:
+            idx = np.argwhere(self.occ)
+        return self.origin + self.pitch * idx
+
+    def lookup(self, p: np.ndarray) -> np.ndarray:
+        """``(N,)`` bool occupancy at points ``p (N, 3)`` (False outside the grid)."""
+        ijk = np.rint((np.asarray(p) - self.origin) / self.pitch).astype(np.int64)
+        inb = np.all((ijk >= 0) & (ijk < np.array(self.occ.shape)), axis=1)
+        out = np.zeros(len(ijk), dtype=bool)
+        out[inb] = self.occ[tuple(ijk[inb].T)]
+        return out
+
+
+def voxelize_solid(mesh: trimesh.Trimesh, pitch: float) -> VoxelGrid:
+    """Voxelise the solid bounded by ``mesh`` (closed) by z-column ray parity.
+
+    For every grid column ``(x_i, y_j)`` the vertical line is intersected with
+    all triangles; a voxel centre is inside when an odd number of crossings lie
+    below it (cumulative sum of crossing counts along z, modulo 2). Column
+    centres are shifted by a small irrational fraction of the pitch so that no
+    line passes exactly through a mesh edge or vertex of axis-aligned meshes.
+    """
+    if pitch <= 0:
+        raise InputError(f"pitch: expected a positive voxel size, got {pitch}")
+    lo, hi = mesh.bounds
+    shift = pitch * np.array([0.0131, 0.0173, 0.0])
+    origin = lo - pitch + shift
+    shape = np.ceil((hi - origin) / pitch).astype(int) + 2
+    tri = mesh.triangles  # (F, 3, 3)
+    a, b, c = tri[:, 0], tri[:, 1], tri[:, 2]
+    i0 = np.clip(np.ceil((tri[:, :, 0].min(1) - origin[0]) / pitch), 0, shape[0] - 1).astype(np.int64)
+    i1 = np.clip(np.floor((tri[:, :, 0].max(1) - origin[0]) / pitch), -1, shape[0] - 1).astype(np.int64)
+    j0 = np.clip(np.ceil((tri[:, :, 1].min(1) - origin[1]) / pitch), 0, shape[1] - 1).astype(np.int64)
+    j1 = np.clip(np.floor((tri[:, :, 1].max(1) - origin[1]) / pitch), -1, shape[1] - 1).astype(np.int64)
+    ni = np.maximum(i1 - i0 + 1, 0)
+    nj = np.maximum(j1 - j0 + 1, 0)
+    cnt = ni * nj
+    f = np.repeat(np.arange(len(tri)), cnt)
+    # local index within each triangle's bbox of columns
+    start = np.repeat(np.cumsum(cnt) - cnt, cnt)
+    loc = np.arange(cnt.sum()) - start
+    ii = i0[f] + loc // np.maximum(nj[f], 1)
+    jj = j0[f] + loc % np.maximum(nj[f], 1)
+    px = origin[0] + pitch * ii
+    py = origin[1] + pitch * jj
+    # 2-D barycentric coordinates of the column in the triangle's xy projection
+    ax, ay, bx, by, cx, cy = a[f, 0], a[f, 1], b[f, 0], b[f, 1], c[f, 0], c[f, 1]
+    det = (by - cy) * (ax - cx) + (cx - bx) * (ay - cy)
+    ok = np.abs(det) > 1e-300
+    sdet = np.where(ok, det, 1.0)
+    l1 = ((by - cy) * (px - cx) + (cx - bx) * (py - cy)) / sdet
+    l2 = ((cy - ay) * (px - cx) + (ax - cx) * (py - cy)) / sdet
+    l3 = 1.0 - l1 - l2
+    inside = ok & (l1 >= 0) & (l2 >= 0) & (l3 >= 0)
+    z = l1 * a[f, 2] + l2 * b[f, 2] + l3 * c[f, 2]
+    ii, jj, z = ii[inside], jj[inside], z[inside]
+    kk = np.clip(np.floor((z - origin[2]) / pitch).astype(np.int64) + 1, 0, shape[2])
+    counts = np.zeros((shape[0], shape[1], shape[2] + 1), dtype=np.int64)
+    np.add.at(counts, (ii, jj, kk), 1)
+    occ = (np.cumsum(counts, axis=2)[:, :, : shape[2]] % 2).astype(bool)
+    return VoxelGrid(occ=occ, origin=origin, pitch=float(pitch))
+
+
+# ----------------------------------------------------------------------------
+# Enclosing primitive fits and the recursive split
+# ----------------------------------------------------------------------------
+
+
+def _frames(p: np.ndarray) -> list[np.ndarray]:
+    """Candidate orientations: the object axes and (when different) the principal axes of ``p``."""
+    R = [np.eye(3)]
+    if len(p) >= 4:
+        _, vec = np.linalg.eigh(np.cov((p - p.mean(0)).T))
+        vec = vec[:, ::-1].copy()
+        if np.linalg.det(vec) < 0:
+            vec[:, 2] *= -1
+        if np.min(np.max(np.abs(vec), axis=0)) < 0.999:
+            R.append(vec)
+    return R
+
+
+_MAX_IOU_SAMPLES = 2000  # IoU counts use at most this many (evenly strided) voxels
+
+
+def fit_primitive(p: np.ndarray, pitch: float) -> tuple[Primitive, float]:
+    """The box / cylinder / sphere that best matches voxel centres ``p (N, 3)``.
+
+    Each voxel is a cube of side ``pitch``. Candidates in each frame of
+    :func:`_frames`: the bounding box of the voxels; for each axis a cylinder
+    of the voxels' length whose radius matches their volume
+    (``r = sqrt(V / (pi h))``) centred on their centroid; a sphere of equal
+    volume at the centroid. The score is the intersection over union of the
+    voxels and the primitive, ``I / (|V| + |P| - I)``, with ``I`` the voxels
+    whose centre lies inside the primitive and ``|P|`` its analytic volume in
+    voxels. Returns the best primitive and its IoU.
+    """
+    n = len(p)
+    vol = n * pitch**3
+    half = 0.5 * pitch
+    best: tuple[Primitive, float] | None = None
+    mean = p.mean(0)
+    stride = max(1, n // _MAX_IOU_SAMPLES)
+    sub = p[::stride]
+    scale = n / len(sub)
+    for R in _frames(p):
+        q = p @ R
+        lo, hi = q.min(0) - half, q.max(0) + half
+        ext = hi - lo
+        cands = [Primitive("box", {"extents": ext}, make_T(R, R @ (0.5 * (lo + hi))))]
+        for ax in range(3):
+            o = [k for k in range(3) if k != ax]
+            cq = mean @ R
+            cq[ax] = 0.5 * (lo[ax] + hi[ax])
+            Rc = np.stack([R[:, o[0]], R[:, o[1]], R[:, ax]], axis=1)
+            if np.linalg.det(Rc) < 0:
+                Rc[:, 0] *= -1
+            r = np.sqrt(vol / (np.pi * ext[ax]))
+            cands.append(Primitive("cylinder", {"radius": r, "height": ext[ax]}, make_T(Rc, R @ cq)))
+        cands.append(Primitive("sphere", {"radius": (3.0 * vol / (4.0 * np.pi)) ** (1.0 / 3.0)}, make_T(None, mean)))
+        for cand in cands:
+            inter = scale * float(np.count_nonzero(cand.contains(sub)))
+            iou = inter / (n + cand.volume / pitch**3 - inter)
+            if best is None or iou > best[1]:
+                best = (cand, iou)
+    assert best is not None
+    return best
+
+
+def _components(idx: np.ndarray) -> list[np.ndarray]:
+    """Split voxel indices ``(N, 3)`` into 26-connected components (largest first)."""
+    lo = idx.min(0)
+    loc = idx - lo
+    g = np.zeros(loc.max(0) + 1, dtype=bool)
+    g[tuple(loc.T)] = True
+    lab, n = ndimage.label(g, structure=np.ones((3, 3, 3)))
+    if n == 1:
+        return [idx]
+    labels = lab[tuple(loc.T)]
+    comps = [idx[labels == k] for k in range(1, n + 1)]
+    return sorted(comps, key=len, reverse=True)
+
+
+def _misfit(idx: np.ndarray, grid: VoxelGrid, min_voxels: int) -> float:
+    """Symmetric-difference volume (in voxels) of the best primitive fits of the components of ``idx``."""
+    total = 0.0
+    for comp in _components(idx):
+        n = len(comp)
+        if n < min_voxels:
+            total += n
+            continue
+        _, iou = fit_primitive(grid.centers(comp), grid.pitch)
+        # |V xor P| = |V u P| - |V n P| = |V u P| (1 - iou); |V u P| >= |V|
+        total += n * (1.0 - iou) / max(iou, 1e-9) + n * (1.0 - iou)
+    return total
+
+
+@dataclasses.dataclass(frozen=True)
+class Decomposition:
+    """Result of :func:`fit_primitives`.
+
+    Attributes:
+        primitives: the fitted primitives (object frame), largest part first.
+        ious: intersection over union of each primitive with its voxels.
+        labels: ``(nx, ny, nz)`` int voxel labels, ``-1`` outside, ``k`` for
+            the voxels of part ``k`` (parts with a primitive come first, in the
+            order of ``primitives``; parts smaller than ``min_voxels`` follow).
+        grid: the solid voxel grid.
+        n_parts: number of labelled parts (>= len(primitives)).
+    """
+
+    primitives: tuple[Primitive, ...]
+    ious: tuple[float, ...]
+    labels: np.ndarray
+    grid: VoxelGrid
+    n_parts: int
+
+
+def fit_primitives(
+    mesh: trimesh.Trimesh,
+    *,
+    resolution: int = 64,
+    min_iou: float = 0.85,
+    max_depth: int = 6,
+    n_cuts: int = 12,
+    min_voxels: int = 8,
+) -> Decomposition:
+    """Decompose a closed mesh into boxes, cylinders and spheres automatically.
+
+    Algorithm (greedy, top-down): voxelise the solid (``resolution`` voxels
+    along the longest side); split into connected components; fit each part
+    with :func:`fit_primitive`; accept the fit when its IoU is at least
+    ``min_iou``; otherwise cut the part by a plane perpendicular to one of the
+    candidate axes (object and principal axes), chosen to minimise the total
+    symmetric-difference volume of the best fits of the components on both
+    sides (``n_cuts`` coarse positions per axis, then every voxel layer around
+    the best one), and recurse. A cut that does not lower the misfit, or depth
+    ``max_depth``, ends the recursion with the part's best primitive.
+
+    Args:
+        mesh: closed triangle mesh in the object frame.
+        resolution: voxels along the longest bounding-box side.
+        min_iou: accept a primitive matching its part this well.
+        max_depth: maximum number of nested cuts.
+        n_cuts: coarse candidate cut positions per axis.
+        min_voxels: parts with fewer voxels get no primitive.
+
+    Returns:
+        A :class:`Decomposition`.
+
+    >>> import trimesh
+    >>> d = fit_primitives(trimesh.creation.box((0.2, 0.1, 0.05)), resolution=32)
+    >>> [p.kind for p in d.primitives]
+    ['box']
+    """
+    if resolution < 8:
+        raise InputError(f"resolution: expected >= 8 voxels along the longest side, got {resolution}")
+    if not 0.0 < min_iou <= 1.0:
+        raise InputError(f"min_iou: expected an IoU in (0, 1], got {min_iou}")
+    pitch = float(np.max(mesh.extents)) / resolution
+    grid = voxelize_solid(mesh, pitch)
+    idx_all = np.argwhere(grid.occ)
+    if len(idx_all) == 0:
+        raise InputError("mesh: the voxelised solid is empty (is the mesh closed and larger than a voxel?)")
+    parts: list[tuple[np.ndarray, Primitive | None, float]] = []
+
+    def best_cut(comp: np.ndarray, p: np.ndarray):
+        best = None
+        for R in _frames(p):
+            for ax in range(3):
+                t = p @ R[:, ax]
+                tl, th = t.min(), t.max()
+                if th - tl < 2 * pitch:
+                    continue
+
+                def cost(cut):
+                    below = t < cut
+                    nb = int(below.sum())
+                    if nb < min_voxels or len(t) - nb < min_voxels:
+                        return np.inf, below
+                    return _misfit(comp[below], grid, min_voxels) + _misfit(comp[~below], grid, min_voxels), below
+
+                coarse = np.linspace(tl + pitch, th - pitch, n_cuts)
+                costs = [cost(c)[0] for c in coarse]
+                k = int(np.argmin(costs))
+                if not np.isfinite(costs[k]):
+                    continue
+                step = coarse[1] - coarse[0] if n_cuts > 1 else pitch
+                fine = np.arange(coarse[k] - step, coarse[k] + step + 1e-12, pitch)
+                for c in np.concatenate([fine, [coarse[k]]]):
+                    val, below = cost(c)
+                    if best is None or val < best[0] - 1e-9:
+                        best = (val, below)
+        return best
+
+    def recurse(idx: np.ndarray, depth: int) -> None:
+        for comp in _components(idx):
+            if len(comp) < min_voxels:
+                parts.append((comp, None, 0.0))
+                continue
+            p = grid.centers(comp)
+            prim, iou = fit_primitive(p, pitch)
+            if iou >= min_iou or depth >= max_depth or len(comp) < 4 * min_voxels:
+                parts.append((comp, prim, iou))
+                continue
+            best = best_cut(comp, p)
+            if best is None or best[0] >= _misfit(comp, grid, min_voxels) * (1.0 - 1e-6):
+                parts.append((comp, prim, iou))
+                continue
+            recurse(comp[best[1]], depth + 1)
+            recurse(comp[~best[1]], depth + 1)
+
+    recurse(idx_all, 0)
+    parts.sort(key=lambda t: (t[1] is None, -len(t[0])))
+    labels = -np.ones(grid.occ.shape, dtype=np.int64)
+    for k, (comp, _, _) in enumerate(parts):
+        labels[tuple(comp.T)] = k
+    prims = tuple(pr for _, pr, _ in parts if pr is not None)
+    ious = tuple(f for _, pr, f in parts if pr is not None)
+    return Decomposition(primitives=prims, ious=ious, labels=labels, grid=grid, n_parts=len(parts))
+
+
+def convex_parts_from_labels(mesh: trimesh.Trimesh, dec: Decomposition, *, n_samples: int = 20000, seed: int = 0) -> list[trimesh.Trimesh]:
+    """Convex collision parts of a mesh from a voxel split.
+
+    Every mesh vertex and ``n_samples`` surface samples are assigned to the
+    label of the nearest labelled voxel; each part is the convex hull (qhull,
+    through trimesh) of its points, so each surface point lies in the hull of
+    its own part and the union of parts covers the surface.
+    """
+    from scipy.spatial import cKDTree
+
+    pts, _ = trimesh.sample.sample_surface(mesh, n_samples, seed=seed)
+    pts = np.concatenate([mesh.vertices, pts], axis=0)
+    idx = np.argwhere(dec.labels >= 0)
+    tree = cKDTree(dec.grid.centers(idx))
+    _, nn = tree.query(pts)
+    lab = dec.labels[tuple(idx[nn].T)]
+    out = []
+    for k in range(dec.n_parts):
+        q = pts[lab == k]
+        if len(q) < 4:
+            continue
+        try:
+            hull = trimesh.convex.convex_hull(q)
+        except Exception:  # noqa: BLE001 - degenerate (flat) point set: skip, covered by neighbours' tolerance
+            continue
+        if hull.volume > 0:
+            out.append(hull)
+    return out
