@@ -7,6 +7,12 @@ Public API::
     J = geometric_jacobian(arm, q)               # (..., 6, n) rows [linear; angular]
     T, J = fk_and_jacobian(arm, q)               # both in one pass
     Ja = analytic_jacobian(arm, q, rep="rpy")    # minimal orientation ("rpy", "zyz", "rotvec")
+    x = pose_vector(T, rep="rpy")                # (..., 6) [p; phi]
+    T_Ae_Be = relative_pose(arm_a, q_a, T_world_base_a, arm_b, q_b, T_world_base_b)
+    J_R = relative_jacobian(arm_a, q_a, T_world_base_a, arm_b, q_b, T_world_base_b)   # (7.15)
+    rk = relative_kinematics(...)                # all of the above for a dual-arm step, one pass
+    qdot_ab, e_R = clik_relative(..., x_R_desired, K_R=..)                             # (7.21)
+    q, info = ik_dls(arm, T_target, q0)          # damped least squares, batched, convergence flags
 """
 
 from mrjax.kinematics._arm import ARM_NAMES, Arm, arm_from_mjmodel, load_arm, with_base, with_limits
@@ -17,10 +23,28 @@ from mrjax.kinematics._fk import (
     geometric_jacobian,
     pose_vector,
 )
+from mrjax.kinematics._ik import IKInfo, ik_dls, pose_error
+from mrjax.kinematics._relative import (
+    RelativeKinematics,
+    clik_relative,
+    relative_error,
+    relative_jacobian,
+    relative_kinematics,
+    relative_pose,
+)
 
 __all__ = [
     "ARM_NAMES",
     "Arm",
+    "IKInfo",
+    "RelativeKinematics",
+    "clik_relative",
+    "ik_dls",
+    "pose_error",
+    "relative_error",
+    "relative_jacobian",
+    "relative_kinematics",
+    "relative_pose",
     "analytic_jacobian",
     "arm_from_mjmodel",
     "fk_and_jacobian",
