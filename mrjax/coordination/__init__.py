@@ -1,1 +1,25 @@
-"""mrjax.coordination (work in progress)."""
+"""Grasp coordination of N >= 2 heterogeneous robots (dissertation Ch. 4-5).
+
+- :func:`tables_from_arrays` / :func:`quality_tables` build :class:`CoordinationTables`.
+- :func:`plan` (one approach) and :func:`plan_all` (all nine in one kernel) decide.
+- ``APPROACHES``: CZ (4.1-4.2), DIB, DI, DA, DE (4.3-4.11), SDIB, SDI, SDA, SDE (4.12-4.19).
+"""
+
+from mrjax.coordination._approaches import APPROACHES, Plans, de_weights, plan, plan_all, plan_batch
+from mrjax.coordination._observe import ObservationNoise, nearest_hypothesis, sample_observation_noise
+from mrjax.coordination._tables import CoordinationTables, permute_robots, tables_from_arrays
+
+__all__ = [
+    "APPROACHES",
+    "CoordinationTables",
+    "ObservationNoise",
+    "Plans",
+    "de_weights",
+    "nearest_hypothesis",
+    "permute_robots",
+    "plan",
+    "plan_all",
+    "plan_batch",
+    "sample_observation_noise",
+    "tables_from_arrays",
+]

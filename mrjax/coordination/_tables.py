@@ -1,0 +1,328 @@
+"""Coordination tables: everything the nine approaches of Ch. 4.3 look at.
+
+For N robots R_1..R_N (in the order in which they grasp) the tables hold:
+
+- ``single[i]``  ``(G_i,)``: Q_Ri(x), robot i's own grasp quality (Ch. 4.3).
+- ``true``       ``(G_1, ..., G_N)``: Q_R1..RN(x_1, ..., x_N), the TRUE cooperative
+  quality with every robot's own embodiment (the centralized planner's table, (4.1)).
+- ``own[i]``     tuple of ``(G_i,)*m`` for m = 2..N: Q_Ri(x, y, ...) ≡ Q_Ri,Ri(x, y, ...),
+  robot i's model of an m-robot grasp in which *every* hand is its own embodiment and
+  every grasp is drawn from its own hypotheses (Ch. 4.3, used by all decentralized and
+  strictly decentralized approaches). m = N is what DA/DE average over; m < N is the
+  partial grasp that DI scores while later robots have not yet grasped.
+- ``own_feasible[i]``: the same shapes, bool: robot i's own model says the combination
+  can be executed (no hand–hand collision in its own model, every grasp valid (3.21)).
+  A hypothesis used twice is never own-feasible (two hands cannot take one pose).
+- ``feasible`` ``(G_1..G_N)`` bool: physically executable = ``valid & ~collision``.
+- ``collision``, ``valid``, ``force_closure`` ``(G_1..G_N)`` bool, for the quality maps.
+- ``poses[i]`` ``(G_i, 7)``: hypothesis palm poses in the object frame (position [m],
+  quaternion wxyz), used by the sequential protocol to map an observed hand pose to the
+  observer's nearest own hypothesis ((4.6), (4.9), (4.11)).
+
+Own-model cells that are not own-feasible are stored with the table's floor value
+(``min(0, min Q)``): a combination that cannot be executed contributes no quality to the
+averages of (4.8)/(4.10) and sorts last in the permutation w_j of (4.10).
+"""
+
+from __future__ import annotations
+
+import itertools
+from typing import Optional, Sequence
+
+import jax.numpy as jnp
+import jax_dataclasses as jdc
+import numpy as np
+from jaxtyping import Array, Bool, Float
+
+from mrjax._errors import InputError
+
+
+@jdc.pytree_dataclass
+class CoordinationTables:
+    """Quality tables of N robots for the coordination approaches (Ch. 4.3).
+
+    Build with :func:`tables_from_arrays` (synthetic or precomputed arrays) or
+    :func:`quality_tables` (from GraspSets). Leaves are arrays; ``names``, ``metric``
+    and ``source`` are static. A leading batch axis on every leaf (all the same size)
+    is allowed for :func:`mrjax.coordination.plan_batch` and sweeps.
+
+    Attributes:
+        single: per robot ``(G_i,)`` Q_Ri(x).
+        own: per robot a tuple of ``(G_i,)*m``, m = 2..N, own-embodiment qualities.
+        own_feasible: per robot, same shapes, bool.
+        true: ``(G_1, ..., G_N)`` true cooperative quality Q_R1..RN.
+        feasible: ``(G_1, ..., G_N)`` bool, executable (valid and collision-free).
+        collision: ``(G_1, ..., G_N)`` bool, some pair of hands collides.
+        valid: ``(G_1, ..., G_N)`` bool, (3.21) every robot's own grasp is force closure.
+        force_closure: ``(G_1, ..., G_N)`` bool, the combined grasp is force closure.
+        poses: per robot ``(G_i, 7)`` palm poses in the object frame.
+        names: embodiment names, one per robot.
+        metric: quality metric name (``"epsilon"``, ``"q_distance"``, ...).
+        source: ``"synthetic"`` or ``"pipeline"`` — every report says which.
+    """
+
+    single: tuple
+    own: tuple
+    own_feasible: tuple
+    true: Float[Array, "..."]
+    feasible: Bool[Array, "..."]
+    collision: Bool[Array, "..."]
+    valid: Bool[Array, "..."]
+    force_closure: Bool[Array, "..."]
+    poses: tuple
+    names: jdc.Static[tuple] = ()
+    metric: jdc.Static[str] = "epsilon"
+    source: jdc.Static[str] = "synthetic"
+
+    @property
+    def n_robots(self) -> int:
+        return len(self.single)
+
+    @property
+    def sizes(self) -> tuple[int, ...]:
+        return tuple(int(s.shape[-1]) for s in self.single)
+
+
+def _floor(q):
+    """min(0, min q): the value stored for combinations that cannot be executed."""
+    return jnp.minimum(jnp.min(q), 0).astype(q.dtype)
+
+
+def _no_repeats_mask(g: int, m: int) -> np.ndarray:
+    """(g,)*m bool, False where any two indices are equal (the same hypothesis twice)."""
+    idx = np.indices((g,) * m)
+    ok = np.ones((g,) * m, dtype=bool)
+    for a, b in itertools.combinations(range(m), 2):
+        ok &= idx[a] != idx[b]
+    return ok
+
+
+def _as_bool(x, name: str, shape: tuple[int, ...]):
+    a = np.asarray(x)
+    if a.dtype != np.bool_:
+        raise InputError(f"{name}: expected a bool array, got dtype {a.dtype}")
+    if a.shape != shape:
+        raise InputError(f"{name}: expected shape {shape}, got {a.shape}")
+    return jnp.asarray(a)
+
+
+def _as_float(x, name: str, shape: Optional[tuple[int, ...]] = None):
+    try:
+        a = jnp.asarray(x)
+    except Exception as e:  # noqa: BLE001
+        raise InputError(f"{name}: expected an array of numbers ({e})") from None
+    if not jnp.issubdtype(a.dtype, jnp.floating):
+        if jnp.issubdtype(a.dtype, jnp.integer):
+            a = a.astype(jnp.result_type(float))
+        else:
+            raise InputError(f"{name}: expected a floating-point array, got dtype {a.dtype}")
+    if shape is not None and tuple(a.shape) != shape:
+        raise InputError(f"{name}: expected shape {shape}, got {tuple(a.shape)}")
+    if not bool(jnp.all(jnp.isfinite(a))):
+        raise InputError(f"{name}: expected finite values, found NaN/inf")
+    return a
+
+
+def _pairwise_to_joint(pairs: dict, sizes: tuple[int, ...]) -> np.ndarray:
+    """OR of pairwise ``(G_i, G_j)`` masks broadcast to the joint grid."""
+    n = len(sizes)
+    out = np.zeros(sizes, dtype=bool)
+    for (i, j), m in pairs.items():
+        shape = [1] * n
+        shape[i], shape[j] = sizes[i], sizes[j]
+        out |= np.asarray(m).reshape(shape)
+    return out
+
+
+def tables_from_arrays(
+    single: Sequence,
+    own: Sequence,
+    true,
+    *,
+    collision=None,
+    valid=None,
+    force_closure=None,
+    own_feasible: Optional[Sequence] = None,
+    poses: Optional[Sequence] = None,
+    names: Optional[Sequence[str]] = None,
+    metric: str = "epsilon",
+    source: str = "synthetic",
+) -> CoordinationTables:
+    """Build :class:`CoordinationTables` from plain arrays (synthetic studies, stored tables).
+
+    Args:
+        single: N arrays ``(G_i,)``: Q_Ri(x) (Ch. 4.3).
+        own: N entries; entry i is robot i's own-embodiment quality: for N = 2 an array
+            ``(G_i, G_i)`` Q_Ri(x, y); for N >= 3 a sequence of arrays of shapes
+            ``(G_i,)*m`` for m = 2..N (the m-robot grasp, all hands robot i's).
+        true: ``(G_1, ..., G_N)`` true cooperative quality Q_R1..RN (4.1).
+        collision: ``(G_1..G_N)`` bool, or a dict ``{(i, j): (G_i, G_j) bool}`` of pairwise
+            hand–hand collisions (i < j); default none.
+        valid: ``(G_1..G_N)`` bool, or N per-robot ``(G_i,)`` bool masks (3.21: the robot's
+            own grasp is force closure); default ``single[i] > 0`` for every robot.
+        force_closure: ``(G_1..G_N)`` bool; default ``true > 0``.
+        own_feasible: like ``own``, bool: robot i's own model can execute the combination;
+            default all True. A repeated hypothesis index is always own-infeasible.
+        poses: N arrays ``(G_i, 7)`` palm poses (position [m], quaternion wxyz) in the
+            object frame; default: hypothesis k at position (k, 0, 0) mm-spaced, identity
+            rotation (only meaningful for identical hypothesis sets). Hypotheses of two
+            robots whose poses coincide are marked as colliding (one pose, one hand).
+        names: embodiment names (default ``R1..RN``).
+        metric: metric name, stored for reports.
+        source: ``"synthetic"`` or ``"pipeline"``.
+
+    Returns:
+        CoordinationTables in the dtype of the inputs (float32 unless x64 is on).
+
+    Raises:
+        InputError: a shape, dtype or count does not match.
+
+    >>> import numpy as np
+    >>> q = np.array([1.0, 0.5, 0.2]); pair = np.outer(q, q)
+    >>> t = tables_from_arrays(single=[q, q], own=[pair, pair], true=pair)
+    >>> t.n_robots, t.sizes
+    (2, (3, 3))
+    """
+    n = len(single)
+    if n < 2:
+        raise InputError(f"single: expected quality arrays of at least 2 robots, got {n}")
+    if len(own) != n:
+        raise InputError(f"own: expected {n} entries (one per robot), got {len(own)}")
+    singles = []
+    for i, s in enumerate(single):
+        a = _as_float(s, f"single[{i}]")
+        if a.ndim != 1 or a.shape[0] < 1:
+            raise InputError(f"single[{i}]: expected shape (G_{i + 1},) with G >= 1, got {tuple(a.shape)}")
+        singles.append(a)
+    sizes = tuple(int(s.shape[0]) for s in singles)
+    true_a = _as_float(true, "true", sizes)
+    dtype = jnp.result_type(*[s.dtype for s in singles], true_a.dtype)
+
+    def _own_list(entry, i, kind):
+        if n == 2 and not isinstance(entry, (list, tuple)):
+            entry = [entry]
+        entry = list(entry)
+        if len(entry) != n - 1:
+            raise InputError(f"{kind}[{i}]: expected {n - 1} arrays (orders 2..{n}), got {len(entry)}")
+        return entry
+
+    owns, own_feas = [], []
+    for i in range(n):
+        g = sizes[i]
+        ent = _own_list(own[i], i, "own")
+        feas_ent = _own_list(own_feasible[i], i, "own_feasible") if own_feasible is not None else [None] * (n - 1)
+        arrs, feas = [], []
+        for m, (o, f) in enumerate(zip(ent, feas_ent), start=2):
+            a = _as_float(o, f"own[{i}] (order {m})", (g,) * m).astype(dtype)
+            ok = _no_repeats_mask(g, m)
+            if f is not None:
+                ok = ok & np.asarray(_as_bool(f, f"own_feasible[{i}] (order {m})", (g,) * m))
+            ok = jnp.asarray(ok)
+            arrs.append(jnp.where(ok, a, _floor(a)))
+            feas.append(ok)
+        owns.append(tuple(arrs))
+        own_feas.append(tuple(feas))
+
+    if poses is None:
+        pz = []
+        for g in sizes:
+            p = np.zeros((g, 7))
+            p[:, 0] = np.arange(g) * 1e-3
+            p[:, 3] = 1.0
+            pz.append(jnp.asarray(p, dtype=dtype))
+    else:
+        if len(poses) != n:
+            raise InputError(f"poses: expected {n} arrays, got {len(poses)}")
+        pz = [_as_float(p, f"poses[{i}]", (sizes[i], 7)).astype(dtype) for i, p in enumerate(poses)]
+    if collision is None:
+        coll = np.zeros(sizes, dtype=bool)
+    elif isinstance(collision, dict):
+        pairs = {}
+        for (i, j), m in collision.items():
+            if not (0 <= i < j < n):
+                raise InputError(f"collision: expected keys (i, j) with 0 <= i < j < {n}, got {(i, j)}")
+            pairs[(i, j)] = np.asarray(_as_bool(m, f"collision[{(i, j)}]", (sizes[i], sizes[j])))
+        coll = _pairwise_to_joint(pairs, sizes)
+    else:
+        coll = np.asarray(_as_bool(collision, "collision", sizes))
+
+    if valid is None:
+        valid = [np.asarray(s) > 0 for s in singles]
+    if isinstance(valid, (list, tuple)):
+        if len(valid) != n:
+            raise InputError(f"valid: expected {n} per-robot masks, got {len(valid)}")
+        val = np.ones(sizes, dtype=bool)
+        for i, v in enumerate(valid):
+            shape = [1] * n
+            shape[i] = sizes[i]
+            val &= np.asarray(_as_bool(v, f"valid[{i}]", (sizes[i],))).reshape(shape)
+    else:
+        val = np.asarray(_as_bool(valid, "valid", sizes))
+
+    # Two robots cannot take the same palm pose: coinciding hypothesis poses collide.
+    pose_np = [np.asarray(p, dtype=float) for p in pz]
+    same = {}
+    for i, j in itertools.combinations(range(n), 2):
+        d = np.linalg.norm(pose_np[i][:, None, :3] - pose_np[j][None, :, :3], axis=-1)
+        dq = 1.0 - np.abs(pose_np[i][:, 3:] @ pose_np[j][:, 3:].T)
+        m = (d <= 1e-9) & (dq <= 1e-12)
+        if m.any():
+            same[(i, j)] = m
+    if same:
+        coll = coll | _pairwise_to_joint(same, sizes)
+
+    fc = np.asarray(true_a) > 0 if force_closure is None else np.asarray(_as_bool(force_closure, "force_closure", sizes))
+
+    if names is None:
+        names = tuple(f"R{i + 1}" for i in range(n))
+    names = tuple(str(x) for x in names)
+    if len(names) != n:
+        raise InputError(f"names: expected {n} names, got {len(names)}")
+
+    return CoordinationTables(
+        single=tuple(s.astype(dtype) for s in singles),
+        own=tuple(owns),
+        own_feasible=tuple(own_feas),
+        true=true_a.astype(dtype),
+        feasible=jnp.asarray(val & ~coll),
+        collision=jnp.asarray(coll),
+        valid=jnp.asarray(val),
+        force_closure=jnp.asarray(fc),
+        poses=tuple(pz),
+        names=names,
+        metric=str(metric),
+        source=str(source),
+    )
+
+
+def permute_robots(tables: CoordinationTables, order: Sequence[int]) -> CoordinationTables:
+    """The same robots grasping in another order (Exp. 3/5 exchange the roles).
+
+    Args:
+        tables: unbatched tables.
+        order: a permutation of ``range(N)``; robot ``order[0]`` grasps first.
+
+    >>> import numpy as np
+    >>> q = np.array([1.0, 0.5]); t = tables_from_arrays([q, q[:1]], [np.outer(q, q), np.ones((1, 1))], np.outer(q, q[:1]))
+    >>> permute_robots(t, [1, 0]).sizes
+    (1, 2)
+    """
+    order = [int(o) for o in order]
+    n = tables.n_robots
+    if sorted(order) != list(range(n)):
+        raise InputError(f"order: expected a permutation of range({n}), got {order}")
+    tr = lambda a: jnp.transpose(a, order)  # noqa: E731
+    return CoordinationTables(
+        single=tuple(tables.single[o] for o in order),
+        own=tuple(tables.own[o] for o in order),
+        own_feasible=tuple(tables.own_feasible[o] for o in order),
+        true=tr(tables.true),
+        feasible=tr(tables.feasible),
+        collision=tr(tables.collision),
+        valid=tr(tables.valid),
+        force_closure=tr(tables.force_closure),
+        poses=tuple(tables.poses[o] for o in order),
+        names=tuple(tables.names[o] for o in order),
+        metric=tables.metric,
+        source=tables.source,
+    )

@@ -1,0 +1,443 @@
+"""The nine coordination approaches (Ch. 4.3) against an independent NumPy reference.
+
+The reference below is written from the dissertation's equations with plain loops over
+hypotheses and completions, the unnormalised weights PS(1-PS)^(j-1) of (4.10), and
+scipy's Rotation for the observation model — it shares no code with the kernel.
+"""
+
+from __future__ import annotations
+
+import itertools
+
+import jax
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+from scipy.spatial.transform import Rotation
+
+from mrjax import InputError
+from mrjax import coordination as mco
+from mrjax.coordination import _approaches
+
+# ----------------------------------------------------------------------------- reference
+
+
+def ref_observe(pose, err):
+    p = pose[:3] + err[:3]
+    r = Rotation.from_quat(pose[[4, 5, 6, 3]]) * Rotation.from_rotvec(np.array(err[3:]))
+    return p, r
+
+
+def ref_nearest(poses, obs, w):
+    p, r = obs
+    best, best_d = None, None
+    for z in range(len(poses)):
+        rz = Rotation.from_quat(poses[z][[4, 5, 6, 3]])
+        ang = (rz.inv() * r).magnitude()
+        d = float(np.sum((poses[z][:3] - p) ** 2) + (w * ang) ** 2)
+        if best_d is None or d < best_d:
+            best, best_d = z, d
+    return best
+
+
+def ref_score(kind, single, own, prefix, ps):
+    """Score of each own hypothesis at position len(prefix) (robot's own tables)."""
+    n = len(own) + 1
+    g = len(single)
+    k = len(prefix)
+    out = np.zeros(g)
+    for x in range(g):
+        if kind == "IB" or (kind == "I" and k == 0):
+            out[x] = single[x]
+        elif kind == "I":
+            out[x] = own[k - 1][tuple(prefix) + (x,)]
+        else:
+            comps = list(itertools.product(range(g), repeat=n - k - 1))
+            vals = [own[n - 2][tuple(prefix) + (x,) + c] for c in comps]
+            if kind == "A" or ps == 0:
+                # (4.8); (4.10) at PS = 0 is degenerate (all weights 0): its PS -> 0 limit is DA.
+                out[x] = sum(vals) / len(vals)
+            else:
+                vals = sorted(vals, reverse=True)
+                out[x] = sum(ps * (1 - ps) ** j * v for j, v in enumerate(vals))  # (4.10)
+    return out
+
+
+def ref_exists(mask, prefix, x):
+    n = mask.ndim
+    rest = [range(mask.shape[i]) for i in range(len(prefix) + 1, n)]
+    return any(mask[tuple(prefix) + (x,) + c] for c in itertools.product(*rest))
+
+
+def ref_first_best(score, cands):
+    best = None
+    for x in cands:
+        if best is None or score[x] > score[best]:
+            best = x
+    return best
+
+
+def ref_plan(T, name, ps, err, w):
+    """Choice (N,) of one approach, or None when no feasible combination exists."""
+    n = len(T["single"])
+    feas = T["feasible"]
+    if name == "CZ":
+        best, bv = None, None
+        for c in itertools.product(*[range(s) for s in feas.shape]):
+            if feas[c] and (bv is None or T["true"][c] > bv):
+                best, bv = c, T["true"][c]
+        return None if best is None else list(best)
+    kind = "IB" if name.endswith("IB") else name[-1]
+    strict = name.startswith("SD")
+    actual = []
+    for k in range(n):
+        single, own, g = T["single"][k], T["own"][k], len(T["single"][k])
+        true_c = [x for x in range(g) if ref_exists(feas, actual, x)]
+        if not strict:
+            zhat = [ref_nearest(T["poses"][k], ref_observe(T["poses"][j][actual[j]], err[k, j]), w) for j in range(k)]
+            cands = true_c
+        else:
+            own_mask = T["own_feasible"][k][-1]
+            zhat = []
+            for j in range(k):
+                s = ref_score(kind, single, own, zhat, ps)
+                zhat.append(ref_first_best(s, [x for x in range(g) if ref_exists(own_mask, zhat, x)]))
+            if k > 0:
+                both = [x for x in true_c if ref_exists(own_mask, zhat, x)]
+                cands = both if both else true_c
+            else:
+                cands = true_c
+        s = ref_score(kind, single, own, zhat, ps)
+        a = ref_first_best(s, cands)
+        if a is None:
+            return None
+        actual.append(a)
+    return actual
+
+
+def to_numpy(t):
+    return {
+        "single": [np.asarray(s) for s in t.single],
+        "own": [[np.asarray(o) for o in own] for own in t.own],
+        "own_feasible": [[np.asarray(o) for o in own] for own in t.own_feasible],
+        "true": np.asarray(t.true),
+        "feasible": np.asarray(t.feasible),
+        "poses": [np.array(p) for p in t.poses],
+    }
+
+
+# ----------------------------------------------------------------------------- random tables
+
+
+def random_poses(rng, g):
+    p = np.zeros((g, 7))
+    p[:, :3] = rng.normal(scale=0.1, size=(g, 3))
+    p[:, 3:] = Rotation.random(g, random_state=rng).as_quat()[:, [3, 0, 1, 2]]
+    return p
+
+
+def symmetrize(a):
+    perms = list(itertools.permutations(range(a.ndim)))
+    return sum(np.transpose(a, p) for p in perms) / len(perms)
+
+
+def random_tables(seed, sizes, *, identical=False, p_coll=0.15, p_invalid=0.1, p_nfc=0.1):
+    """Random heterogeneous (or identical-embodiment) tables of N = len(sizes) robots."""
+    rng = np.random.default_rng(seed)
+    n = len(sizes)
+    if identical:
+        g = sizes[0]
+        assert all(s == g for s in sizes)
+        v = rng.random(g) > p_invalid
+        single = rng.random(g) * v
+        c = rng.random((g, g)) < p_coll
+        c = c | c.T
+        np.fill_diagonal(c, True)
+        tabs = {m: symmetrize(rng.random((g,) * m)) * (rng.random((g,) * m) > p_nfc) for m in range(2, n + 1)}
+        tabs = {m: symmetrize(np.where(a > 0, a, 0.0)) * (symmetrize((a > 0).astype(float)) == 1) for m, a in tabs.items()}
+        feas = {}
+        for m in range(2, n + 1):
+            idx = np.indices((g,) * m)
+            ok = np.ones((g,) * m, dtype=bool)
+            for a in range(m):
+                ok &= v[idx[a]]
+            for a, b in itertools.combinations(range(m), 2):
+                ok &= ~c[idx[a], idx[b]]
+            feas[m] = ok
+        poses = random_poses(rng, g)
+        return mco.tables_from_arrays(
+            single=[single] * n,
+            own=[[tabs[m] for m in range(2, n + 1)]] * n,
+            own_feasible=[[feas[m] for m in range(2, n + 1)]] * n,
+            true=tabs[n],
+            collision={(i, j): c for i, j in itertools.combinations(range(n), 2)},
+            valid=[v] * n,
+            poses=[poses] * n,
+        )
+    single = [rng.random(g) * (rng.random(g) > p_invalid) for g in sizes]
+    own, own_f = [], []
+    for g in sizes:
+        own.append([rng.random((g,) * m) * (rng.random((g,) * m) > p_nfc) for m in range(2, n + 1)])
+        own_f.append([rng.random((g,) * m) > p_coll for m in range(2, n + 1)])
+    true = rng.random(sizes) * (rng.random(sizes) > p_nfc)
+    coll = {(i, j): rng.random((sizes[i], sizes[j])) < p_coll for i, j in itertools.combinations(range(n), 2)}
+    return mco.tables_from_arrays(
+        single=single,
+        own=own,
+        own_feasible=own_f,
+        true=true,
+        collision=coll,
+        valid=[s > 0 for s in single],
+        poses=[random_poses(rng, g) for g in sizes],
+    )
+
+
+def noise_errors(seed, n, sp, sr):
+    return np.asarray(
+        mco.sample_observation_noise(jax.random.PRNGKey(seed), n, mco.ObservationNoise(sp, sr)), dtype=np.float64
+    )
+
+
+def kernel_plans(t, ps, err, w):
+    import jax.numpy as jnp
+
+    c, q, pct, ok = _approaches._kernel_all(t, jnp.asarray(ps, t.true.dtype), jnp.asarray(err), w)
+    return np.asarray(c), np.asarray(q), np.asarray(pct), np.asarray(ok)
+
+
+def check_against_reference(t, ps, err, w):
+    T = to_numpy(t)
+    c, q, pct, ok = kernel_plans(t, ps, err, w)
+    for i, name in enumerate(mco.APPROACHES):
+        ref = ref_plan(T, name, ps, err, w)
+        if ref is None:
+            assert not ok[i] and np.all(c[i] == -1), name
+            continue
+        assert ok[i], name
+        assert c[i].tolist() == ref, (name, c[i].tolist(), ref)
+        assert q[i] == pytest.approx(T["true"][tuple(ref)], abs=1e-12)
+    return c, q, ok
+
+
+# ----------------------------------------------------------------------------- tests
+
+# Few fixed shapes: every new shape compiles the nine-approach kernel again.
+S2, S2_ID, S3, S3_ID = (7, 5), (7, 7), (4, 5, 3), (4, 4, 4)
+
+SETTINGS = settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+
+
+@SETTINGS
+@given(seed=st.integers(0, 2**31 - 1), ps=st.sampled_from([0.0, 0.2, 0.5, 0.9, 1.0]), noisy=st.booleans())
+def test_two_robots_match_reference(seed, ps, noisy):
+    t = random_tables(seed, S2)
+    err = noise_errors(seed, 2, 0.05 if noisy else 0.0, 0.3 if noisy else 0.0)
+    check_against_reference(t, ps, err, 0.05)
+
+
+@settings(max_examples=8, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(seed=st.integers(0, 2**31 - 1), ps=st.sampled_from([0.0, 0.5, 1.0]), noisy=st.booleans())
+def test_three_robots_match_reference(seed, ps, noisy):
+    t = random_tables(seed, S3, p_coll=0.25)
+    err = noise_errors(seed, 3, 0.05 if noisy else 0.0, 0.3 if noisy else 0.0)
+    check_against_reference(t, ps, err, 0.05)
+
+
+@SETTINGS
+@given(seed=st.integers(0, 2**31 - 1), n=st.sampled_from([2, 3]))
+def test_never_infeasible_and_cz_is_upper_bound(seed, n):
+    sizes = S2 if n == 2 else S3
+    t = random_tables(seed, sizes, p_coll=0.4, p_invalid=0.3)
+    c, q, ok = check_against_reference(t, 0.5, noise_errors(seed, n, 0.03, 0.2), 0.05)
+    feas = np.asarray(t.feasible)
+    true = np.asarray(t.true)
+    any_feasible = bool(feas.any())
+    for i in range(len(mco.APPROACHES)):
+        assert ok[i] == any_feasible
+        if ok[i]:
+            assert feas[tuple(c[i])], mco.APPROACHES[i]
+    if any_feasible:
+        opt = true[feas].max()
+        assert q[0] == opt
+        assert np.all(q <= opt)
+
+
+@SETTINGS
+@given(seed=st.integers(0, 2**31 - 1), n=st.sampled_from([2, 3]))
+def test_identical_embodiments_ps1_de_is_optimal(seed, n):
+    t = random_tables(seed, S2_ID if n == 2 else S3_ID, identical=True)
+    p = mco.plan_all(t, ps=1.0)
+    q = np.asarray(p.quality)
+    opt = q[mco.APPROACHES.index("CZ")]
+    assume_positive = opt > 0
+    if assume_positive:
+        assert q[mco.APPROACHES.index("DE")] == opt
+        assert q[mco.APPROACHES.index("SDE")] == opt
+
+
+@SETTINGS
+@given(seed=st.integers(0, 2**31 - 1), n=st.sampled_from([2, 3]))
+def test_identical_embodiments_sd_equals_d(seed, n):
+    """Ch. 5.2.9: with identical embodiments SD results are identical to D results."""
+    t = random_tables(seed, S2_ID if n == 2 else S3_ID, identical=True)
+    c = np.asarray(mco.plan_all(t, ps=0.5).choice)
+    for a in ("IB", "I", "A", "E"):
+        assert c[mco.APPROACHES.index("D" + a)].tolist() == c[mco.APPROACHES.index("SD" + a)].tolist(), a
+
+
+@SETTINGS
+@given(seed=st.integers(0, 2**31 - 1))
+def test_ps_to_zero_de_is_da(seed):
+    t = random_tables(seed, S2)
+    for n in (2,):
+        c0 = np.asarray(mco.plan_all(t, ps=0.0).choice)
+        c_small = np.asarray(mco.plan_all(t, ps=1e-9).choice)
+        i_da, i_de = mco.APPROACHES.index("DA"), mco.APPROACHES.index("DE")
+        assert c0[i_de].tolist() == c0[i_da].tolist()
+        assert c_small[i_de].tolist() == c_small[i_da].tolist()
+        assert c0[mco.APPROACHES.index("SDE")].tolist() == c0[mco.APPROACHES.index("SDA")].tolist()
+
+
+@SETTINGS
+@given(seed=st.integers(0, 2**31 - 1))
+def test_di_exact_identical_is_best_reply_to_greedy(seed):
+    t = random_tables(seed, S2_ID, identical=True)
+    g = S2_ID[0]
+    single = np.asarray(t.single[0])
+    feas, true = np.asarray(t.feasible), np.asarray(t.true)
+    cands = [x for x in range(g) if feas[x].any()]
+    a1 = max(cands, key=lambda x: (single[x], -x))
+    ys = [y for y in range(g) if feas[a1, y]]
+    best_reply = max(true[a1, y] for y in ys)
+    choice = np.asarray(mco.plan_all(t).choice[mco.APPROACHES.index("DI")])
+    assert choice[0] == a1
+    assert true[tuple(choice)] == best_reply
+
+
+def test_hand_built_two_robots():
+    """3 hypotheses, answers worked out by hand from (4.1)-(4.11), (4.13)."""
+    # Robot 1 alone prefers hypothesis 0; with a partner, 1-2 is the best pair.
+    single = np.array([0.9, 0.5, 0.4])
+    pair = np.array(
+        [
+            [0.0, 0.2, 0.3],
+            [0.2, 0.0, 0.8],
+            [0.3, 0.8, 0.0],
+        ]
+    )
+    # Row means: 0.1667, 0.3333, 0.3667 -> DA leader takes 2, reply 1 (0.8).
+    # PS = 1: row maxima 0.3, 0.8, 0.8 -> DE leader takes 1 (first), reply 2 (0.8).
+    t = mco.tables_from_arrays([single, single], [pair, pair], pair)
+    p = mco.plan_all(t).as_dict()
+    c = {k: v["choice"] for k, v in p.items()}
+    assert mco.plan("CZ", t).tolist() == [1, 2]
+    assert c["CZ"] == [1, 2]
+    assert c["DIB"] == [0, 1]  # 1 is the best single left (0 is taken)
+    assert c["DI"] == [0, 2]  # best reply to 0 -> 0.3
+    assert c["DA"] == [2, 1]
+    assert mco.plan_all(t, ps=1.0).as_dict()["DE"]["choice"] == [1, 2]
+    # PS = 0.5: x=0: 0.5*.3+.25*.2 = .2; x=1: .5*.8+.25*.2=.45; x=2: .5*.8+.25*.3=.475 -> 2
+    assert c["DE"] == [2, 1]
+    assert c["SDIB"] == [0, 1]  # (4.13): prune own best (0), take 1
+    assert c["SDI"] == [0, 2]  # (4.15)
+    assert p["DI"]["percent"] == pytest.approx(100 * 0.3 / 0.8)
+    assert p["DIB"]["quality"] == pytest.approx(0.2)
+
+
+def test_hand_built_heterogeneous_observation():
+    """Robot 2's hypotheses lie elsewhere; the nearest one models R1's grasp (4.6)."""
+    s1 = np.array([1.0, 0.2])
+    s2 = np.array([0.5, 0.5, 0.5])
+    # Robot 2 thinks (own model) that a partner at its hypothesis 0 pairs best with 2.
+    own2 = np.array([[0.0, 0.1, 0.9], [0.1, 0.0, 0.2], [0.9, 0.2, 0.0]])
+    own1 = np.array([[0.0, 0.5], [0.5, 0.0]])
+    true = np.array([[0.3, 0.4, 0.7], [0.1, 0.1, 0.1]])
+    poses1 = np.array([[0.0, 0, 0, 1, 0, 0, 0], [1.0, 0, 0, 1, 0, 0, 0]])
+    poses2 = np.array([[0.01, 0, 0, 1, 0, 0, 0], [0.5, 0, 0, 1, 0, 0, 0], [2.0, 0, 0, 1, 0, 0, 0]])
+    t = mco.tables_from_arrays([s1, s2], [own1, own2], true, poses=[poses1, poses2])
+    assert mco.plan_all(t).as_dict()["DI"]["choice"] == [0, 2]
+    # A 0.6 m observation error makes R2 model R1 by its hypothesis 1: reply argmax row 1 -> 2 (0.2).
+    noise = mco.ObservationNoise(sigma_pos=1.0, sigma_rot=0.0, rot_weight=0.0)
+    key = jax.random.PRNGKey(3)
+    err = np.asarray(mco.sample_observation_noise(key, 2, noise))
+    obs = 0.0 + err[1, 0, 0]
+    near = int(np.argmin(np.linalg.norm(poses2[:, :3] - np.array([obs, err[1, 0, 1], err[1, 0, 2]]), axis=1)))
+    expect = int(np.argmax(own2[near]))
+    assert mco.plan_all(t, noise=noise, key=key).as_dict()["DI"]["choice"] == [0, expect]
+
+
+def test_hand_built_three_robots():
+    """N = 3: DI scores the partial (pair) grasp, DA/DE average over the robots left."""
+    g = 4
+    single = np.array([0.6, 0.5, 0.1, 0.05])
+    pair = np.array([[0, 0.2, 0.9, 0.1], [0.2, 0, 0.3, 0.1], [0.9, 0.3, 0, 0.1], [0.1, 0.1, 0.1, 0]])
+    triple = np.zeros((g,) * 3)
+    for perm in itertools.permutations(range(3)):
+        triple[perm] = 1.0  # only hypotheses 0, 1, 2 together hold the object
+    t = mco.tables_from_arrays([single] * 3, [[pair, triple]] * 3, triple)
+    p = mco.plan_all(t).as_dict()
+    for name in mco.APPROACHES:
+        # Hand-worked: every approach ends with a permutation of (0, 1, 2), quality 1.
+        assert sorted(p[name]["choice"]) == [0, 1, 2], name
+        assert p[name]["percent"] == 100.0
+    # DI: R1 takes 0 (best single); R2 maximises the pair with 0 -> 2; R3 takes 1.
+    assert p["DI"]["choice"] == [0, 2, 1]
+    # DIB: 0, then best single not taken (1), then 2.
+    assert p["DIB"]["choice"] == [0, 1, 2]
+
+
+def test_de_weights_are_the_geometric_distribution():
+    import jax.numpy as jnp
+
+    m = 12
+    for ps in (0.1, 0.5, 0.9):
+        w = np.asarray(mco.de_weights(m, ps, jnp.float64))
+        raw = ps * (1 - ps) ** np.arange(m)
+        np.testing.assert_allclose(w, raw / raw.sum(), rtol=1e-12)
+    np.testing.assert_allclose(np.asarray(mco.de_weights(m, 0.0, jnp.float64)), np.full(m, 1 / m))
+    np.testing.assert_array_equal(np.asarray(mco.de_weights(m, 1.0, jnp.float64)), np.eye(m)[0])
+
+
+def test_kernel_traces_once_per_shape():
+    t1 = random_tables(1, S2)
+    t2 = random_tables(2, S2)
+    mco.plan_all(t1)  # may compile
+    before = _approaches.TRACE_COUNT["plan"]
+    mco.plan_all(t2, ps=0.3)
+    mco.plan_all(t1, ps=0.7, noise=mco.ObservationNoise(0.01, 0.01), key=jax.random.PRNGKey(0))
+    assert _approaches.TRACE_COUNT["plan"] == before
+
+
+def test_float32_follows_inputs():
+    rng = np.random.default_rng(0)
+    q = rng.random(3).astype(np.float32)
+    pair = rng.random((3, 3)).astype(np.float32)
+    t = mco.tables_from_arrays([q, q], [pair, pair], pair)
+    p = mco.plan_all(t)
+    assert p.quality.dtype == np.float32
+    assert np.all(np.isfinite(np.asarray(p.percent)))
+
+
+def test_bad_inputs_raise():
+    q = np.ones(3)
+    pair = np.ones((3, 3))
+    t = mco.tables_from_arrays([q, q], [pair, pair], pair)
+    with pytest.raises(InputError, match="approach"):
+        mco.plan("XX", t)
+    with pytest.raises(InputError, match="ps"):
+        mco.plan("DE", t, ps=1.5)
+    with pytest.raises(InputError, match="key"):
+        mco.plan("DE", t, noise=mco.ObservationNoise(0.1))
+    with pytest.raises(InputError, match="true"):
+        mco.tables_from_arrays([q, q], [pair, pair], np.ones((3, 2)))
+    with pytest.raises(InputError, match="own"):
+        mco.tables_from_arrays([q, q], [pair], pair)
+    with pytest.raises(InputError, match="collision"):
+        mco.tables_from_arrays([q, q], [pair, pair], pair, collision=np.zeros((3, 3)))
+    with pytest.raises(InputError, match="single"):
+        mco.tables_from_arrays([q], [pair], q)
+    with pytest.raises(InputError, match="tables"):
+        mco.plan_all("not tables")
+    with pytest.raises(InputError, match="finite"):
+        mco.tables_from_arrays([q, q], [pair, pair], pair * np.nan)
