@@ -305,6 +305,64 @@ def _misfit(idx: np.ndarray, grid: VoxelGrid, min_voxels: int) -> float:
     return total
 
 
+def _junction_cuts(t: np.ndarray, pitch: float, n_cuts: int) -> np.ndarray:
+    """Candidate cut positions along one axis: where the voxel cross-section changes most.
+
+    Primitives meet where the area profile ``A(t)`` (voxels per layer) jumps;
+    the ``n_cuts`` largest jumps of at least 20 % are returned, between layers.
+    """
+    tl = t.min()
+    b = np.floor((t - tl) / pitch + 0.5).astype(np.int64)
+    A = np.bincount(b).astype(np.float64)
+    if len(A) < 2:
+        return np.empty(0)
+    jump = np.abs(np.diff(A))
+    rel = jump / np.maximum(np.maximum(A[:-1], A[1:]), 1.0)
+    order = [k for k in np.argsort(-jump, kind="stable") if rel[k] >= 0.2]
+    picked: list[int] = []
+    for k in order:
+        if all(abs(k - j) > 1 for j in picked):
+            picked.append(k)
+        if len(picked) == n_cuts:
+            break
+    return tl + (np.array(picked, dtype=np.float64) + 0.5) * pitch
+
+
+_MERGE_GAP = 3  # voxels
+_MERGE_SLACK = 0.03  # IoU a merge may lose against its parts
+
+
+def _merge(parts: list, grid: VoxelGrid, min_iou: float) -> list:
+    """Greedily merge pairs of fitted parts whose union one primitive matches with IoU >= ``min_iou``.
+
+    Undoes over-segmentation by the cuts, e.g. a table leg cut in two by a
+    shelf it passes through. Only parts whose voxel bounding boxes are at
+    most ``_MERGE_GAP`` voxels apart are tried, and the merged fit must be
+    nearly as good as the parts' (voxel-weighted) IoU. The pair with the best
+    union IoU is merged first.
+    """
+    parts = list(parts)
+    while True:
+        best = None
+        fitted = [k for k, (_, pr, _) in enumerate(parts) if pr is not None]
+        boxes = {k: (parts[k][0].min(0), parts[k][0].max(0)) for k in fitted}
+        for i_, i in enumerate(fitted):
+            for j in fitted[i_ + 1 :]:
+                gap = np.maximum(boxes[j][0] - boxes[i][1], boxes[i][0] - boxes[j][1])
+                if np.max(gap) > _MERGE_GAP:
+                    continue
+                ni, nj = len(parts[i][0]), len(parts[j][0])
+                need = max(min_iou, (ni * parts[i][2] + nj * parts[j][2]) / (ni + nj) - _MERGE_SLACK)
+                idx = np.concatenate([parts[i][0], parts[j][0]])
+                prim, iou = fit_primitive(grid.centers(idx), grid.pitch)
+                if iou >= need and (best is None or iou > best[0]):
+                    best = (iou, i, j, idx, prim)
+        if best is None:
+            return parts
+        iou, i, j, idx, prim = best
+        parts = [pt for k, pt in enumerate(parts) if k not in (i, j)] + [(idx, prim, iou)]
+
+
 @dataclasses.dataclass(frozen=True)
 class Decomposition:
     """Result of :func:`fit_primitives`.
@@ -332,7 +390,7 @@ def fit_primitives(
     resolution: int = 64,
     min_iou: float = 0.85,
     max_depth: int = 6,
-    n_cuts: int = 12,
+    n_cuts: int = 4,
     min_voxels: int = 8,
 ) -> Decomposition:
     """Decompose a closed mesh into boxes, cylinders and spheres automatically.
@@ -341,10 +399,13 @@ def fit_primitives(
     along the longest side); split into connected components; fit each part
     with :func:`fit_primitive`; accept the fit when its IoU is at least
     ``min_iou``; otherwise cut the part by a plane perpendicular to one of the
-    candidate axes (object and principal axes), chosen to minimise the total
-    symmetric-difference volume of the best fits of the components on both
-    sides (``n_cuts`` coarse positions per axis, then every voxel layer around
-    the best one), and recurse. A cut that does not lower the misfit, or depth
+    candidate axes (object and principal axes), or by two parallel planes (a
+    slab, for a part through the middle of another), at the ``n_cuts``
+    layers per axis where the cross-section jumps most (where primitives
+    join, :func:`_junction_cuts`), chosen to minimise the total
+    symmetric-difference volume of the best fits of the pieces' components,
+    and recurse. Finally, pairs of parts that one primitive matches with IoU
+    ``>= min_iou`` are merged (:func:`_merge`). A cut that does not lower the misfit, or depth
     ``max_depth``, ends the recursion with the part's best primitive.
 
     Args:
@@ -352,7 +413,7 @@ def fit_primitives(
         resolution: voxels along the longest bounding-box side.
         min_iou: accept a primitive matching its part this well.
         max_depth: maximum number of nested cuts.
-        n_cuts: coarse candidate cut positions per axis.
+        n_cuts: candidate cut positions per axis.
         min_voxels: parts with fewer voxels get no primitive.
 
     Returns:
@@ -375,32 +436,21 @@ def fit_primitives(
     parts: list[tuple[np.ndarray, Primitive | None, float]] = []
 
     def best_cut(comp: np.ndarray, p: np.ndarray):
+        """The best single cut or pair of parallel cuts (a slab) at junction layers."""
         best = None
         for R in _frames(p):
             for ax in range(3):
                 t = p @ R[:, ax]
-                tl, th = t.min(), t.max()
-                if th - tl < 2 * pitch:
-                    continue
-
-                def cost(cut):
-                    below = t < cut
-                    nb = int(below.sum())
-                    if nb < min_voxels or len(t) - nb < min_voxels:
-                        return np.inf, below
-                    return _misfit(comp[below], grid, min_voxels) + _misfit(comp[~below], grid, min_voxels), below
-
-                coarse = np.linspace(tl + pitch, th - pitch, n_cuts)
-                costs = [cost(c)[0] for c in coarse]
-                k = int(np.argmin(costs))
-                if not np.isfinite(costs[k]):
-                    continue
-                step = coarse[1] - coarse[0] if n_cuts > 1 else pitch
-                fine = np.arange(coarse[k] - step, coarse[k] + step + 1e-12, pitch)
-                for c in np.concatenate([fine, [coarse[k]]]):
-                    val, below = cost(c)
+                cuts = np.sort(_junction_cuts(t, pitch, n_cuts))
+                options = [(c,) for c in cuts] + [(c1, c2) for i, c1 in enumerate(cuts) for c2 in cuts[i + 1 :]]
+                for opt in options:
+                    piece = np.searchsorted(np.asarray(opt), t)  # 0 .. len(opt)
+                    sizes = np.bincount(piece, minlength=len(opt) + 1)
+                    if np.any(sizes < min_voxels):
+                        continue
+                    val = sum(_misfit(comp[piece == k], grid, min_voxels) for k in range(len(opt) + 1))
                     if best is None or val < best[0] - 1e-9:
-                        best = (val, below)
+                        best = (val, piece, len(opt) + 1)
         return best
 
     def recurse(idx: np.ndarray, depth: int) -> None:
@@ -417,10 +467,11 @@ def fit_primitives(
             if best is None or best[0] >= _misfit(comp, grid, min_voxels) * (1.0 - 1e-6):
                 parts.append((comp, prim, iou))
                 continue
-            recurse(comp[best[1]], depth + 1)
-            recurse(comp[~best[1]], depth + 1)
+            for k in range(best[2]):
+                recurse(comp[best[1] == k], depth + 1)
 
     recurse(idx_all, 0)
+    parts = _merge(parts, grid, min_iou)
     parts.sort(key=lambda t: (t[1] is None, -len(t[0])))
     labels = -np.ones(grid.occ.shape, dtype=np.int64)
     for k, (comp, _, _) in enumerate(parts):

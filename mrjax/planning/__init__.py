@@ -7,5 +7,6 @@
 
 from mrjax.planning._hypotheses import Hypotheses
 from mrjax.planning._path import path_directions, path_planner
+from mrjax.planning._primitive import decompose, primitive_candidates, primitive_planner
 
-__all__ = ["Hypotheses", "path_planner", "path_directions"]
+__all__ = ["Hypotheses", "path_planner", "path_directions", "primitive_planner", "primitive_candidates", "decompose"]
