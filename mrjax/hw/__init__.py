@@ -1,1 +1,31 @@
-"""mrjax.hw (work in progress)."""
+"""mrjax.hw: the same jitted controller on arms at a fixed rate (Ch. 8.4).
+
+- :class:`ArmInterface` — read joint state, command joint velocities, limits.
+- :class:`CombinedArm` — several arms presented as one robot (the dissertation's
+  ros_control plugin abstracted the Jaco and the LWR4+ as a single robot).
+- :func:`run_fixed_rate` — fixed-rate loop (100 Hz default, 1 kHz capable):
+  compiled before the loop, never recompiled inside, deadline statistics,
+  watchdog on stale state, velocity/position clamps, safe stop on any fault.
+- :class:`SimArmPair` — a MuJoCo arm pair with low-level velocity servos of
+  different quality (the Jaco's was fixed and slow) and a simulated clock.
+
+Transports to real controllers (ROS 2, Kinova Kortex, KUKA FRI) are not part
+of this release: each needs its vendor SDK, which is not on PyPI.
+"""
+
+from mrjax.hw._interface import ArmInterface, CombinedArm, JointState
+from mrjax.hw._loop import LoopConfig, LoopReport, MonotonicClock, clamp_command, run_fixed_rate
+from mrjax.hw._sim import SimArmPair, SimClock
+
+__all__ = [
+    "ArmInterface",
+    "CombinedArm",
+    "JointState",
+    "LoopConfig",
+    "LoopReport",
+    "MonotonicClock",
+    "SimArmPair",
+    "SimClock",
+    "clamp_command",
+    "run_fixed_rate",
+]

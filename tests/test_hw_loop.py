@@ -1,0 +1,207 @@
+"""mrjax.hw: fixed-rate loop, watchdog, clamps, safe stop, simulated arm pair."""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from mrjax import hw
+from mrjax._errors import InputError
+
+
+class FakeClock:
+    """Deterministic clock: sleep_until jumps; `cost` seconds pass per controller call."""
+
+    def __init__(self):
+        self.t = 0.0
+
+    def now(self):
+        return self.t
+
+    def sleep_until(self, t):
+        self.t = max(self.t, t)
+
+
+class FakeArm:
+    """Integrates commanded velocities exactly at each read; records commands."""
+
+    def __init__(self, clock, n=3, q0=None, stale_after=None):
+        self.name, self.n_dof, self.clock = "fake", n, clock
+        self.q_min, self.q_max = -np.ones(n), np.ones(n)
+        self.qdot_max = np.full(n, 2.0)
+        self.q = np.zeros(n) if q0 is None else np.asarray(q0, float)
+        self.qdot = np.zeros(n)
+        self.t_last = clock.now()
+        self.commands, self.stopped = [], 0
+        self.stale_after = stale_after
+
+    def read(self):
+        t = self.clock.now()
+        self.q = self.q + self.qdot * (t - self.t_last)
+        self.t_last = t
+        stamp = t if self.stale_after is None or t < self.stale_after else self.stale_after
+        return hw.JointState(self.q.copy(), self.qdot.copy(), stamp)
+
+    def command_velocity(self, qdot):
+        self.qdot = np.asarray(qdot, float).copy()
+        self.commands.append(self.qdot.copy())
+
+    def stop(self):
+        self.qdot = np.zeros(self.n_dof)
+        self.stopped += 1
+
+
+def _const(v):
+    @jax.jit
+    def ctrl(s, q, qd, t):
+        return jnp.full(q.shape, v, dtype=q.dtype), s
+
+    return ctrl
+
+
+def test_loop_runs_ticks_without_recompiling_and_keeps_limits():
+    clock = FakeClock()
+    arm = FakeArm(clock)
+    traces = []
+
+    @jax.jit
+    def ctrl(s, q, qd, t):
+        traces.append(1)
+        return 5.0 * jnp.ones_like(q), s  # pushes past speed and joint limits
+
+    rep = hw.run_fixed_rate(ctrl, arm, config=hw.LoopConfig(rate_hz=100, max_ticks=300), clock=clock)
+    assert rep.fault is None and rep.ticks == 300
+    assert len(traces) == 1, "controller traced more than once"
+    cmds = np.array(arm.commands[:-1])
+    assert np.all(np.abs(cmds) <= arm.qdot_max + 1e-12)
+    arm.read()
+    assert np.all(arm.q <= arm.q_max + 1e-12), arm.q
+    assert np.allclose(arm.q, arm.q_max)  # it did drive up to the limit
+    assert rep.clamped_ticks == 300
+    assert np.allclose(arm.commands[-1], 0.0) and arm.stopped == 1
+    s = rep.summary()
+    assert s["period_p50_s"] == pytest.approx(0.01)
+    assert s["deadline_misses"] == 0
+
+
+def test_nan_command_is_a_fault_with_safe_stop():
+    clock = FakeClock()
+    arm = FakeArm(clock)
+
+    @jax.jit
+    def ctrl(s, q, qd, t):
+        return jnp.where(t > 0.05, jnp.nan, 0.1) * jnp.ones_like(q), s
+
+    rep = hw.run_fixed_rate(ctrl, arm, config=hw.LoopConfig(rate_hz=100, max_ticks=50), clock=clock)
+    assert rep.fault is not None and "non-finite command" in rep.fault
+    assert 4 <= rep.ticks <= 7
+    assert np.allclose(arm.commands[-1], 0.0) and arm.stopped == 1
+
+
+def test_watchdog_trips_on_stale_state():
+    clock = FakeClock()
+    arm = FakeArm(clock, stale_after=0.2)
+    rep = hw.run_fixed_rate(_const(0.1), arm, config=hw.LoopConfig(rate_hz=100, max_ticks=100, stale_periods=3), clock=clock)
+    assert rep.fault is not None and "stale" in rep.fault
+    assert 21 <= rep.ticks <= 24  # 0.2 s + 3 periods
+    assert arm.stopped == 1 and np.allclose(arm.commands[-1], 0.0)
+
+
+def test_exception_in_controller_stops_the_arm():
+    clock = FakeClock()
+    arm = FakeArm(clock)
+    calls = []
+
+    def ctrl(s, q, qd, t):
+        calls.append(t)
+        if len(calls) > 3:
+            raise RuntimeError("boom")
+        return np.zeros_like(q), s
+
+    rep = hw.run_fixed_rate(ctrl, arm, config=hw.LoopConfig(max_ticks=10), clock=clock)
+    assert rep.fault is not None and "boom" in rep.fault and arm.stopped == 1
+
+
+def test_deadline_misses_are_counted():
+    clock = FakeClock()
+    arm = FakeArm(clock)
+
+    def slow(s, q, qd, t):
+        clock.t += 0.015  # longer than the 10 ms period
+        return np.zeros_like(q), s
+
+    rep = hw.run_fixed_rate(slow, arm, config=hw.LoopConfig(rate_hz=100, max_ticks=10), clock=clock)
+    assert rep.fault is None and rep.deadline_misses == 10
+
+
+def test_nan_state_is_a_fault():
+    clock = FakeClock()
+    arm = FakeArm(clock)
+    arm.q[1] = np.nan
+    rep = hw.run_fixed_rate(_const(0.0), arm, config=hw.LoopConfig(max_ticks=5), clock=clock)
+    assert rep.fault is not None and "non-finite joint state" in rep.fault
+
+
+def test_clamp_command_matches_definition():
+    rng = np.random.default_rng(0)
+    for _ in range(200):
+        q = rng.uniform(-1, 1, 5)
+        cmd = rng.normal(0, 3, 5)
+        out, _ = hw.clamp_command(cmd, q, -np.ones(5), np.ones(5), np.full(5, 2.0), 0.01)
+        assert np.all(np.abs(out) <= 2.0 + 1e-12)
+        qn = q + out * 0.01
+        assert np.all(qn <= 1 + 1e-12) and np.all(qn >= -1 - 1e-12)
+        # never reverses direction, and unchanged where nothing binds
+        assert np.all(out * cmd >= 0)
+        free = (np.abs(cmd) <= 2.0) & (q + cmd * 0.01 <= 1) & (q + cmd * 0.01 >= -1)
+        assert np.allclose(out[free], cmd[free])
+
+
+def test_combined_arm_and_bad_input():
+    clock = FakeClock()
+    a, b = FakeArm(clock, n=2), FakeArm(clock, n=3)
+    robot = hw.CombinedArm([a, b])
+    assert robot.n_dof == 5
+    robot.command_velocity(np.arange(5.0))
+    assert np.allclose(a.qdot, [0, 1]) and np.allclose(b.qdot, [2, 3, 4])
+    with pytest.raises(InputError, match="qdot"):
+        robot.command_velocity(np.zeros(4))
+    with pytest.raises(InputError, match="arms"):
+        hw.CombinedArm([])
+    with pytest.raises(InputError, match="rate_hz"):
+        hw.LoopConfig(rate_hz=0)
+
+
+def test_sim_pair_servo_quality_differs_and_holds_pose():
+    pair = hw.SimArmPair(("jaco", "kuka_lwr4p"))
+    robot = hw.CombinedArm(pair.handles)
+    assert robot.n_dof == 13
+    # limits come from the same MJCF the kinematics uses
+    from mrjax import kinematics as mk
+
+    for h, name in zip(pair.handles, ("jaco", "kuka_lwr4p")):
+        arm = mk.load_arm(name)
+        assert np.allclose(h.q_min, np.asarray(arm.q_min)) and np.allclose(h.q_max, np.asarray(arm.q_max))
+    q_start = robot.read().q.copy()
+    speeds = []
+
+    def record(tick, state, cmd, cs):
+        speeds.append(state.qdot.copy())
+
+    rep = hw.run_fixed_rate(_const(0.2), robot, config=hw.LoopConfig(rate_hz=100, max_ticks=30), clock=pair.clock,
+                            on_tick=record)
+    assert rep.fault is None
+    v = np.array(speeds)
+    err_jaco = np.abs(v[:, :6] - 0.2).mean()
+    err_lwr = np.abs(v[:, 6:] - 0.2).mean()
+    assert err_jaco > 2 * err_lwr  # the Jaco's low-level controller is the slower, delayed one
+    assert np.abs(v[-1, 6:] - 0.2).max() < 0.02  # the LWR servo has converged
+    # zero command holds the pose against gravity (gravity compensation)
+    pair2 = hw.SimArmPair(("jaco", "kuka_lwr4p"))
+    r2 = hw.CombinedArm(pair2.handles)
+    q0 = r2.read().q.copy()
+    hw.run_fixed_rate(_const(0.0), r2, config=hw.LoopConfig(max_ticks=50), clock=pair2.clock)
+    assert np.abs(r2.read().q - q0).max() < 1e-3
+    assert not np.allclose(q_start, robot.read().q)
