@@ -1,0 +1,339 @@
+"""Batched dense simplex for small linear programs, in pure JAX.
+
+Standard form, one problem::
+
+    min  c^T x   s.t.  A x = b,  x >= 0,        A: (m, n), m <= ~8, n <= ~200
+
+with an optional column mask (masked columns are fixed at 0). The kernel is
+written for ONE problem and lifted with :func:`jax.vmap` (see
+:func:`solve_lp_batch`); it uses fixed-shape ``lax.while_loop`` iterations, one
+pivot per iteration, so a vmapped batch runs in lock step on CPU or GPU.
+
+Why hand-written: the LP solvers available to JAX either solve one problem at
+a time on the host (scipy/HiGHS), or are first-order / interior-point methods
+(jaxopt's OSQP/BoxOSQP, mpax's PDLP) that return an approximate interior
+point with a residual tolerance, not an exact vertex and its basis. The
+Q-distance (Ch. 3.3.2) needs exact objective values (tested to 1e-9 against
+HiGHS) and the optimal basis (its derivative is obtained from the basis,
+:func:`objective_from_basis`), for millions of tiny LPs at once on a GPU.
+
+Algorithm: two-phase tableau simplex.
+
+* Phase 1: rows are sign-flipped so that ``b >= 0`` and one artificial
+  variable per row gives the initial basis; the sum of artificials is
+  minimised. A positive optimum (above a dtype tolerance) proves
+  infeasibility. Artificials left basic at zero level are then pivoted out on
+  any usable real column; a row where none exists is linearly dependent on
+  the others (redundant) and keeps its artificial, which can never become
+  non-zero (its row has no non-zero real entries).
+* Phase 2 minimises ``c^T x`` from that basis; artificial columns never enter.
+* Pricing: Dantzig's most negative reduced cost; after ``degenerate_switch``
+  consecutive degenerate pivots the rule switches to Bland's smallest-index
+  rule (entering and leaving) until a non-degenerate pivot happens. Cycling
+  can only occur within a run of degenerate pivots and Bland's rule cannot
+  cycle, so the method terminates (the objective strictly decreases at every
+  non-degenerate pivot, so no basis repeats across runs).
+* Ratio test: among rows with a pivot entry above the pivot tolerance and a
+  minimal ratio (within a tolerance), the largest pivot entry is chosen
+  (Bland mode: the smallest basic index), for numerical stability.
+
+Tolerances follow the dtype (``jnp.finfo``) and the problem's scale.
+"""
+
+from __future__ import annotations
+
+import functools
+from typing import Optional
+
+import jax
+import jax.numpy as jnp
+import jax_dataclasses as jdc
+from jax import lax
+from jaxtyping import Array, Bool, Float, Int
+
+__all__ = [
+    "LP_OPTIMAL",
+    "LP_INFEASIBLE",
+    "LP_UNBOUNDED",
+    "LP_ITERATION_LIMIT",
+    "LP_NUMERICAL",
+    "LPSolution",
+    "LPTolerances",
+    "lp_tolerances",
+    "solve_lp",
+    "solve_lp_batch",
+    "objective_from_basis",
+]
+
+LP_OPTIMAL = 0
+LP_INFEASIBLE = 1
+LP_UNBOUNDED = 2
+LP_ITERATION_LIMIT = 3
+LP_NUMERICAL = 4  # a phase-1 ratio test found no pivot row (cannot happen in exact arithmetic)
+
+
+@jdc.pytree_dataclass
+class LPSolution:
+    """Result of :func:`solve_lp` (batched with leading axes under vmap).
+
+    Attributes:
+        x: ``(n,)`` primal solution (0 on masked columns; meaningful when optimal).
+        objective: ``()`` ``c^T x`` (``+inf`` when infeasible, ``-inf`` when unbounded).
+        basis: ``(m,)`` int32 basic column per row; ``n + i`` denotes the
+            artificial variable of row ``i`` (only in redundant rows, or while
+            phase 1 was not finished).
+        status: ``()`` int32, one of ``LP_OPTIMAL`` (0), ``LP_INFEASIBLE`` (1),
+            ``LP_UNBOUNDED`` (2), ``LP_ITERATION_LIMIT`` (3), ``LP_NUMERICAL`` (4).
+        iterations: ``()`` int32 number of pivots (both phases).
+        row_sign: ``(m,)`` +-1, the sign applied to each row so that ``b >= 0``
+            (the artificial column of row ``i`` is ``row_sign[i] * e_i`` in the
+            original coordinates); used by :func:`objective_from_basis`.
+    """
+
+    x: Float[Array, "*batch n"]
+    objective: Float[Array, "*batch"]
+    basis: Int[Array, "*batch m"]
+    status: Int[Array, "*batch"]
+    iterations: Int[Array, "*batch"]
+    row_sign: Float[Array, "*batch m"]
+
+
+@jdc.pytree_dataclass
+class LPTolerances:
+    """Absolute tolerances of one solve (derived by :func:`lp_tolerances`)."""
+
+    pivot: Float[Array, ""]  # smallest admissible pivot entry
+    cost: Float[Array, ""]  # reduced cost must be below -cost to enter
+    feas: Float[Array, ""]  # phase-1 optimum above this proves infeasibility
+    ratio: Float[Array, ""]  # ratios within this are ties / degenerate
+
+
+def lp_tolerances(A, b, c) -> LPTolerances:
+    """Tolerances from the dtype's machine epsilon and the problem's scale.
+
+    float64: pivot ~1e-11, reduced cost ~2e-12, feasibility ~1.5e-8 (relative);
+    float32: pivot ~1.4e-5, reduced cost ~6e-6, feasibility ~3.5e-4 (relative).
+    """
+    eps = jnp.finfo(A.dtype).eps
+    sa = jnp.maximum(jnp.max(jnp.abs(A)), 1.0)
+    sb = jnp.maximum(jnp.max(jnp.abs(b)), 1.0)
+    sc = jnp.maximum(jnp.max(jnp.abs(c)), 1.0)
+    return LPTolerances(
+        pivot=(eps**0.7) * sa,
+        cost=(eps**0.75) * sc * sa,
+        feas=(eps**0.5) * sb * sa,
+        ratio=(eps**0.75) * sb,
+    )
+
+
+def _pivot(T, r, j):
+    """Gauss-Jordan pivot of tableau ``T`` on entry (r, j) (fixed shape; safe at a zero pivot)."""
+    p = T[r, j]
+    prow = T[r] / jnp.where(p == 0, 1.0, p)
+    col = T[:, j]
+    T = T - col[:, None] * prow[None, :]
+    return T.at[r].set(prow)
+
+
+def _choose_entering(d, eligible, tol_cost, bland):
+    """Entering column: most negative reduced cost, or the first negative (Bland)."""
+    n_cols = d.shape[0]
+    cand = eligible & (d < -tol_cost)
+    has = jnp.any(cand)
+    j_dantzig = jnp.argmin(jnp.where(cand, d, jnp.inf))
+    j_bland = jnp.argmax(cand)  # first True
+    j = jnp.where(bland, j_bland, j_dantzig)
+    return has, jnp.clip(j, 0, n_cols - 1)
+
+
+def _choose_leaving(col, rhs, basis, tol: LPTolerances, bland):
+    """Ratio test with tie-breaking: largest pivot entry, or smallest basic index (Bland)."""
+    ok = col > tol.pivot
+    ratio = jnp.where(ok, jnp.maximum(rhs, 0.0) / jnp.where(ok, col, 1.0), jnp.inf)
+    rmin = jnp.min(ratio)
+    tie = ok & (ratio <= rmin + tol.ratio)
+    big = jnp.iinfo(jnp.int32).max
+    r_stable = jnp.argmax(jnp.where(tie, col, -jnp.inf))
+    r_bland = jnp.argmin(jnp.where(tie, basis, big))
+    r = jnp.where(bland, r_bland, r_stable)
+    return jnp.any(ok), r, rmin
+
+
+def _simplex_loop(T, basis, eligible, cost_row, tol, it0, max_iter, degenerate_switch):
+    """Run primal simplex pivots on ``T`` minimising the row ``cost_row``.
+
+    Returns (T, basis, status, iterations) with status OPTIMAL (no entering
+    column), UNBOUNDED (no leaving row), or ITERATION_LIMIT.
+    """
+    m = basis.shape[0]
+
+    def cond(s):
+        return s[2] < 0
+
+    def body(s):
+        T, basis, status, it, ndeg = s
+        bland = ndeg >= degenerate_switch
+        d = T[cost_row, :-1]
+        has_in, j = _choose_entering(d, eligible, tol.cost, bland)
+        col = T[:m, j]
+        rhs = T[:m, -1]
+        has_out, r, theta = _choose_leaving(col, rhs, basis, tol, bland)
+        do = has_in & has_out & (it < max_iter)
+        T_new = _pivot(T, r, j)
+        T = jnp.where(do, T_new, T)
+        basis = jnp.where(do, basis.at[r].set(j.astype(basis.dtype)), basis)
+        status = jnp.where(
+            ~has_in,
+            LP_OPTIMAL,
+            jnp.where(~has_out, LP_UNBOUNDED, jnp.where(it >= max_iter, LP_ITERATION_LIMIT, -1)),
+        ).astype(jnp.int32)
+        degenerate = theta <= tol.ratio
+        ndeg = jnp.where(do & degenerate, ndeg + 1, 0)
+        it = it + do.astype(jnp.int32)
+        return T, basis, status, it, ndeg
+
+    s0 = (T, basis, jnp.int32(-1), it0, jnp.int32(0))
+    T, basis, status, it, _ = lax.while_loop(cond, body, s0)
+    return T, basis, status, it
+
+
+def _drive_out_artificials(T, basis, real_ok, n, tol):
+    """Pivot basic artificials (at zero level after phase 1) out on usable real columns."""
+    m = basis.shape[0]
+
+    def body(i, s):
+        T, basis = s
+        rowvals = jnp.where(real_ok, jnp.abs(T[i, :n]), 0.0)
+        j = jnp.argmax(rowvals)
+        do = (basis[i] >= n) & (rowvals[j] > tol.pivot)
+        T = jnp.where(do, _pivot(T, i, j), T)
+        basis = jnp.where(do, basis.at[i].set(j.astype(basis.dtype)), basis)
+        return T, basis
+
+    return lax.fori_loop(0, m, body, (T, basis))
+
+
+def solve_lp(
+    c: Float[Array, "n"],
+    A: Float[Array, "m n"],
+    b: Float[Array, "m"],
+    col_mask: Optional[Bool[Array, "n"]] = None,
+    *,
+    max_iter: Optional[int] = None,
+    degenerate_switch: int = 8,
+) -> LPSolution:
+    """Solve ``min c^T x s.t. A x = b, x >= 0`` exactly (one problem; vmap to batch).
+
+    Args:
+        c: ``(n,)`` costs.
+        A: ``(m, n)`` equality constraint matrix.
+        b: ``(m,)`` right-hand side (any sign).
+        col_mask: optional ``(n,)`` bool; False columns are absent (x_j = 0).
+        max_iter: static cap on the total number of pivots (default
+            ``max(64, 6 * (m + n))``).
+        degenerate_switch: static; consecutive degenerate pivots after which
+            Bland's rule replaces Dantzig's until progress resumes.
+
+    Returns:
+        :class:`LPSolution` with the optimal vertex, objective, basis and status.
+
+    >>> import jax.numpy as jnp
+    >>> sol = solve_lp(jnp.array([1., 2., 0.]), jnp.array([[1., 1., -1.]]), jnp.array([2.]))
+    >>> float(sol.objective), int(sol.status)
+    (2.0, 0)
+    """
+    dtype = jnp.result_type(c.dtype, A.dtype, b.dtype)
+    if not jnp.issubdtype(dtype, jnp.floating):
+        dtype = jnp.result_type(float)
+    c = c.astype(dtype)
+    A = A.astype(dtype)
+    b = b.astype(dtype)
+    m, n = A.shape
+    if max_iter is None:
+        max_iter = max(64, 6 * (m + n))
+    if col_mask is None:
+        col_mask = jnp.ones((n,), dtype=bool)
+    A = jnp.where(col_mask[None, :], A, 0.0)
+    c = jnp.where(col_mask, c, 0.0)
+    tol = lp_tolerances(A, b, c)
+
+    sign = jnp.where(b < 0, -1.0, 1.0).astype(dtype)
+    As = A * sign[:, None]
+    bs = b * sign
+    # Tableau: m constraint rows, phase-2 cost row (m), phase-1 cost row (m+1).
+    top = jnp.concatenate([As, jnp.eye(m, dtype=dtype), bs[:, None]], axis=1)
+    row2 = jnp.concatenate([c, jnp.zeros((m + 1,), dtype)])[None, :]
+    row1 = jnp.concatenate([-jnp.sum(As, axis=0), jnp.zeros((m,), dtype), -jnp.sum(bs, keepdims=True)])[None, :]
+    T = jnp.concatenate([top, row2, row1], axis=0)
+    basis = jnp.arange(n, n + m, dtype=jnp.int32)
+    eligible = jnp.concatenate([col_mask, jnp.zeros((m,), bool)])
+
+    # Phase 1.
+    T, basis, st1, it = _simplex_loop(T, basis, eligible, m + 1, tol, jnp.int32(0), max_iter, degenerate_switch)
+    infeas = -T[m + 1, -1] > tol.feas
+    # Phase-1 "unbounded" cannot happen in exact arithmetic (objective >= 0).
+    phase1_bad = jnp.where(st1 == LP_UNBOUNDED, LP_NUMERICAL, st1)
+    T, basis = _drive_out_artificials(T, basis, col_mask, n, tol)
+    # Phase 2 (skipped in effect when phase 1 failed: the loop then starts at the cap).
+    it_start = jnp.where((st1 == LP_OPTIMAL) & ~infeas, it, jnp.int32(max_iter) + 1)
+    T, basis, st2, it2 = _simplex_loop(T, basis, eligible, m, tol, it_start, max_iter, degenerate_switch)
+    status = jnp.where(
+        st1 != LP_OPTIMAL, phase1_bad, jnp.where(infeas, LP_INFEASIBLE, st2)
+    ).astype(jnp.int32)
+    iterations = jnp.where((st1 == LP_OPTIMAL) & ~infeas, it2, it)
+
+    xb = jnp.maximum(T[:m, -1], 0.0)
+    x = jnp.zeros((n + m,), dtype).at[basis].set(xb)[:n]
+    obj = jnp.dot(c, x)
+    obj = jnp.where(status == LP_INFEASIBLE, jnp.inf, jnp.where(status == LP_UNBOUNDED, -jnp.inf, obj))
+    return LPSolution(x=x, objective=obj, basis=basis, status=status, iterations=iterations, row_sign=sign)
+
+
+@functools.partial(jax.jit, static_argnames=("max_iter", "degenerate_switch"))
+def solve_lp_batch(c, A, b, col_mask=None, *, max_iter: Optional[int] = None, degenerate_switch: int = 8) -> LPSolution:
+    """:func:`solve_lp` over leading batch axes (``c (..., n)``, ``A (..., m, n)``, ``b (..., m)``).
+
+    Batch axes broadcast against each other; the single-problem kernel is
+    lifted with :func:`jax.vmap` over the flattened batch (jitted).
+
+    >>> import jax.numpy as jnp
+    >>> sol = solve_lp_batch(jnp.ones((4, 2)), jnp.ones((4, 1, 2)), jnp.arange(4.)[:, None])
+    >>> sol.objective.tolist()
+    [0.0, 1.0, 2.0, 3.0]
+    """
+    c = jnp.asarray(c)
+    A = jnp.asarray(A)
+    b = jnp.asarray(b)
+    m, n = A.shape[-2:]
+    if col_mask is None:
+        col_mask = jnp.ones((n,), dtype=bool)
+    col_mask = jnp.asarray(col_mask)
+    batch = jnp.broadcast_shapes(c.shape[:-1], A.shape[:-2], b.shape[:-1], col_mask.shape[:-1])
+    c = jnp.broadcast_to(c, batch + (n,)).reshape((-1, n))
+    A = jnp.broadcast_to(A, batch + (m, n)).reshape((-1, m, n))
+    b = jnp.broadcast_to(b, batch + (m,)).reshape((-1, m))
+    col_mask = jnp.broadcast_to(col_mask, batch + (n,)).reshape((-1, n))
+    f = jax.vmap(lambda c_, A_, b_, k_: solve_lp(c_, A_, b_, k_, max_iter=max_iter, degenerate_switch=degenerate_switch))
+    sol = f(c, A, b, col_mask)
+    return jax.tree_util.tree_map(lambda a: a.reshape(batch + a.shape[1:]), sol)
+
+
+def objective_from_basis(c, A, b, basis, row_sign):
+    """Differentiable optimal objective ``c_B^T B^{-1} b`` from an optimal basis (one problem).
+
+    Solve the LP under ``stop_gradient`` with :func:`solve_lp`, then call this
+    with the live (differentiable) ``c, A, b``: the basis is locally constant
+    at a non-degenerate optimum, so this gives the exact derivative of the
+    optimal value there (and a valid one-sided derivative at degenerate
+    points). Artificial basis entries (``>= n``, redundant rows) use the unit
+    column ``row_sign[i] e_i`` with cost 0, which keeps ``B`` non-singular.
+
+    Returns:
+        ``(objective, x_B)`` with ``x_B`` of shape ``(m,)``.
+    """
+    m, n = A.shape
+    A_ext = jnp.concatenate([A, jnp.diag(row_sign).astype(A.dtype)], axis=1)
+    c_ext = jnp.concatenate([c, jnp.zeros((m,), c.dtype)])
+    B = A_ext[:, basis]
+    xb = jnp.linalg.solve(B, b)
+    return jnp.dot(c_ext[basis], xb), xb

@@ -1,0 +1,174 @@
+"""Batched dense simplex (mrjax/quality/_lp.py) against HiGHS (scipy.optimize.linprog)."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from scipy.optimize import linprog
+
+from mrjax.quality._lp import (
+    LP_INFEASIBLE,
+    LP_OPTIMAL,
+    LP_UNBOUNDED,
+    objective_from_basis,
+    solve_lp,
+    solve_lp_batch,
+)
+
+_HIGHS_OPTS = dict(primal_feasibility_tolerance=1e-10, dual_feasibility_tolerance=1e-10)
+_STATUS = {0: LP_OPTIMAL, 2: LP_INFEASIBLE, 3: LP_UNBOUNDED}
+
+
+def _highs(c, A, b, mask):
+    cols = np.flatnonzero(mask)
+    r = linprog(c[cols], A_eq=A[:, cols], b_eq=b, bounds=(0, None), method="highs", options=_HIGHS_OPTS)
+    assert r.status in _STATUS, r.message
+    return _STATUS[r.status], (r.fun if r.status == 0 else None)
+
+
+def _random_lps(rng, N, m, n):
+    """A mixed family: bounded, degenerate, redundant rows, duplicate columns, infeasible, unbounded, masked."""
+    A = rng.normal(size=(N, m, n))
+    # Integer-valued matrices for a share of cases: many exact ties (degenerate ratio tests).
+    ints = rng.random(N) < 0.25
+    A[ints] = rng.integers(-2, 3, size=(int(ints.sum()), m, n)).astype(float)
+    density = rng.choice([0.05, 0.15, 0.5], size=(N, 1))
+    x0 = rng.random((N, n)) * (rng.random((N, n)) < density)  # few non-zeros: degenerate vertices
+    y = rng.normal(size=(N, m))
+    s = rng.random((N, n)) * (rng.random((N, n)) < 0.6)
+    mask = rng.random((N, n)) > rng.choice([0.0, 0.3], size=(N, 1))
+    kind = rng.integers(0, 6, size=N)
+    for i in range(N):
+        k = kind[i]
+        if k == 1:  # redundant rows: last row a combination of the others
+            A[i, -1] = A[i, 0] - 2.0 * A[i, 1]
+        elif k == 2:  # duplicate columns
+            A[i, :, n // 2 :] = A[i, :, : n - n // 2]
+    b = np.einsum("bij,bj->bi", A, x0 * mask)
+    c = np.einsum("bij,bi->bj", A, y) + s  # dual feasible -> bounded when feasible
+    for i in range(N):
+        k = kind[i]
+        if k == 3:  # infeasible: a row with non-negative entries and a negative right-hand side
+            A[i, 0] = np.abs(A[i, 0])
+            b[i, 0] = -1.0 - rng.random()
+        elif k == 4:  # unbounded: a free direction x_j - x_l with A_j = A_l and c_j < c_l
+            j, l = rng.choice(np.flatnonzero(mask[i]), 2, replace=False)
+            A[i, :, l] = A[i, :, j]
+            b[i] = A[i] @ (x0[i] * mask[i])
+            c[i, j] = c[i, l] - 1.0
+        elif k == 5:  # random objective, status decided by HiGHS
+            c[i] = rng.normal(size=n)
+    return c, A, b, mask
+
+
+@pytest.mark.parametrize("m,n,N,seed", [(6, 30, 1200, 0), (7, 60, 600, 1), (3, 12, 1000, 2)])
+def test_solve_lp_matches_highs(m, n, N, seed):
+    rng = np.random.default_rng(seed)
+    c, A, b, mask = _random_lps(rng, N, m, n)
+    sol = solve_lp_batch(c, A, b, mask)
+    st = np.asarray(sol.status)
+    obj = np.asarray(sol.objective)
+    x = np.asarray(sol.x)
+    seen = set()
+    for i in range(N):
+        ref_st, ref_obj = _highs(c[i], A[i], b[i], mask[i])
+        seen.add(ref_st)
+        assert st[i] == ref_st, (i, st[i], ref_st)
+        if ref_st == LP_OPTIMAL:
+            assert abs(obj[i] - ref_obj) <= 1e-9 * max(1.0, abs(ref_obj)), (i, obj[i], ref_obj)
+            # the returned vertex is primal feasible and achieves the objective
+            assert np.all(x[i] >= 0) and np.all(x[i][~mask[i]] == 0)
+            np.testing.assert_allclose(A[i] @ x[i], b[i], atol=1e-9 * max(1.0, np.abs(b[i]).max()))
+            assert abs(c[i] @ x[i] - ref_obj) <= 1e-9 * max(1.0, abs(ref_obj))
+            # at most m non-zeros (a vertex)
+            assert np.count_nonzero(x[i]) <= m
+        elif ref_st == LP_INFEASIBLE:
+            assert obj[i] == np.inf
+        else:
+            assert obj[i] == -np.inf
+    assert seen == {LP_OPTIMAL, LP_INFEASIBLE, LP_UNBOUNDED}
+
+
+def test_solve_lp_float32():
+    rng = np.random.default_rng(3)
+    N, m, n = 400, 6, 30
+    c, A, b, mask = _random_lps(rng, N, m, n)
+    sol = solve_lp_batch(c.astype(np.float32), A.astype(np.float32), b.astype(np.float32), mask)
+    assert sol.objective.dtype == jnp.float32
+    st = np.asarray(sol.status)
+    agree = 0
+    for i in range(N):
+        ref_st, ref_obj = _highs(c[i], A[i], b[i], mask[i])
+        if st[i] == ref_st:
+            agree += 1
+            if ref_st == LP_OPTIMAL:
+                assert abs(float(sol.objective[i]) - ref_obj) <= 2e-3 * max(1.0, abs(ref_obj)), i
+    assert agree >= 0.99 * N
+
+
+def test_zero_rows_all_masked_and_trivial():
+    solve = jax.jit(solve_lp)
+    # all columns masked: feasible only when b == 0
+    A = jnp.ones((2, 3))
+    sol = solve(jnp.ones(3), A, jnp.zeros(2), jnp.zeros(3, bool))
+    assert int(sol.status) == LP_OPTIMAL and float(sol.objective) == 0.0
+    sol = solve(jnp.ones(3), A, jnp.ones(2), jnp.zeros(3, bool))
+    assert int(sol.status) == LP_INFEASIBLE
+    # a zero row with zero rhs is redundant; the artificial stays and the solve succeeds
+    A = jnp.array([[1.0, 1.0, 0.0], [0.0, 0.0, 0.0]])
+    sol = solve(jnp.array([2.0, 1.0, 0.0]), A, jnp.array([3.0, 0.0]), jnp.ones(3, bool))
+    assert int(sol.status) == LP_OPTIMAL and abs(float(sol.objective) - 3.0) < 1e-12
+    assert int(sol.basis[1]) >= 3
+
+
+def _lp_value(c, A, b):
+    sg = jax.lax.stop_gradient
+    sol = solve_lp(sg(c), sg(A), sg(b))
+    return objective_from_basis(c, A, b, sol.basis, sol.row_sign)[0]
+
+
+def test_objective_from_basis_gradient_matches_finite_differences():
+    rng = np.random.default_rng(4)
+    m, n, P = 5, 14, 20
+    A = rng.normal(size=(P, m, n))
+    b = np.einsum("pij,pj->pi", A, rng.random((P, n)))
+    c = np.einsum("pij,pi->pj", A, rng.normal(size=(P, m))) + rng.random((P, n))
+    val = jax.jit(jax.vmap(_lp_value))
+    grads = jax.jit(jax.vmap(jax.grad(_lp_value, argnums=(0, 1, 2))))(c, A, b)
+    sol = solve_lp_batch(c, A, b)
+    assert np.all(np.asarray(sol.status) == LP_OPTIMAL)
+    np.testing.assert_allclose(val(c, A, b), sol.objective, atol=1e-10)
+    h = 1e-6
+    base = [c, A, b]
+    for arg in range(3):
+        flat = base[arg].reshape(P, -1)
+        for k in rng.choice(flat.shape[1], 4, replace=False):
+            e = np.zeros_like(flat)
+            e[:, k] = h
+            plus, minus = list(base), list(base)
+            plus[arg] = (flat + e).reshape(base[arg].shape)
+            minus[arg] = (flat - e).reshape(base[arg].shape)
+            fd = (np.asarray(val(*plus)) - np.asarray(val(*minus))) / (2 * h)
+            g = np.asarray(grads[arg]).reshape(P, -1)[:, k]
+            np.testing.assert_allclose(g, fd, atol=1e-6, rtol=1e-6)
+
+
+def test_solve_lp_batch_shapes_and_traces_once():
+    count = {"n": 0}
+
+    def f(c, A, b):
+        count["n"] += 1
+        return solve_lp_batch(c, A, b)
+
+    jf = jax.jit(f)
+    rng = np.random.default_rng(5)
+    for _ in range(3):
+        A = rng.normal(size=(3, 1, 2, 4, 9))
+        b = np.einsum("...ij,...j->...i", A, rng.random((3, 1, 2, 9)))
+        c = rng.random((3, 1, 2, 9))
+        sol = jf(c, A, b)
+        assert sol.objective.shape == (3, 1, 2) and sol.basis.shape == (3, 1, 2, 4)
+    assert count["n"] == 1
+    # shared constraint matrix broadcast against batched costs
+    sol = solve_lp_batch(np.ones((1, 9)), np.ones((4, 9)), np.ones(4) / 9)
+    assert sol.objective.shape == (1,) and abs(float(sol.objective[0]) - 1.0 / 9) < 1e-12
