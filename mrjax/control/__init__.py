@@ -1,1 +1,64 @@
-"""mrjax.control (work in progress)."""
+"""mrjax.control — task-priority cooperative controller with smooth joint-limit avoidance (Ch. 7.2, 8).
+
+Public API::
+
+    J_pinv = pinv(J)                                  # Moore-Penrose (7.7), exact
+    J_pinv = damped_pinv(J, sv_eps=.., lam_max=..)    # damped only near singularities, smooth
+    P = null_projector(J)                             # (7.8)
+    qdot = task_priority([J1, J2], [x1, x2], qdot_null)   # (7.9), (7.11), (7.13)
+    w = activation(alpha, beta)                       # (8.5), elementwise
+    qdot_plus, w = repulsive_velocity(q, q_min, q_max, beta, H)   # (8.3)-(8.4)
+    qdot, info = step(params, state, reference, system=system)    # (8.6), one jittable step
+    run = rollout(params, system, q0, references, dt=0.01)        # lax.scan, q += qdot dt
+    case = planar_case("I"); case = dual_arm_case("B")           # Ch. 8.3 / 8.4 scenarios
+    cost = rollout_cost(params, case); params, log = tune(case)  # differentiable gain tuning
+"""
+
+from mrjax.control._activation import activation, binary_activation, repulsive_velocity
+from mrjax.control._cases import DUAL_ARM_CASES, PLANAR_CASES, Case, dual_arm_case, planar_case
+from mrjax.control._controller import (
+    ControlParams,
+    ControlState,
+    DualArm,
+    JointLimits,
+    Reference,
+    StepInfo,
+    choose_projector,
+    default_params,
+    hierarchical_velocity,
+    joint_limit_projector,
+    step,
+)
+from mrjax.control._linalg import damped_pinv, min_eigenvalue, null_projector, pinv, sv_damping, task_priority
+from mrjax.control._rollout import Rollout, rollout, rollout_jit
+
+__all__ = [
+    "Case",
+    "ControlParams",
+    "ControlState",
+    "DUAL_ARM_CASES",
+    "DualArm",
+    "JointLimits",
+    "PLANAR_CASES",
+    "Reference",
+    "Rollout",
+    "StepInfo",
+    "activation",
+    "binary_activation",
+    "choose_projector",
+    "damped_pinv",
+    "default_params",
+    "dual_arm_case",
+    "hierarchical_velocity",
+    "joint_limit_projector",
+    "min_eigenvalue",
+    "null_projector",
+    "pinv",
+    "planar_case",
+    "repulsive_velocity",
+    "rollout",
+    "rollout_jit",
+    "step",
+    "sv_damping",
+    "task_priority",
+]
