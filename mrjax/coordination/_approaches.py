@@ -25,7 +25,9 @@ grasps, all own-embodiment tables are robot k's):
   decreasing own quality (the remaining robots take the best executable completion, each
   candidate executable with probability PS). The weights are divided by their sum
   1−(1−PS)^M (M completions, the same for every x), which leaves the argmax unchanged and
-  makes PS = 0 exactly DA and PS = 1 exactly max_c.
+  makes PS = 0 exactly DA and PS = 1 exactly max_c. Only the K best completions are
+  summed (``lax.top_k``), K from :func:`de_terms` so that the neglected tail is below
+  floating-point rounding — a full sort of every row costs 20x more on a CPU.
 
 Decentralized (D*): ẑ_j = the observer's nearest own hypothesis to its noisy observation
 of robot j's executed palm pose (see ``_observe``).
@@ -47,6 +49,7 @@ Batch convention: the kernel is written for one problem; ``plan_batch`` lifts it
 
 from __future__ import annotations
 
+import functools
 from typing import Optional
 
 import jax
@@ -133,7 +136,23 @@ def de_weights(m: int, ps, dtype):
     return w
 
 
-def _scores(kind: str, single, own, prefix, ps):
+def de_terms(ps_min: float, dtype) -> int:
+    """Number of sorted completions the DE sum (4.10) needs to floating-point accuracy.
+
+    The neglected tail Σ_{j>K} w_j Q(x, w_j) is at most (1−PS)^K · max|Q| / (1−(1−PS)^M);
+    K is the smallest integer with (1−PS_min)^K <= eps/8 of ``dtype``, so the truncated
+    score equals the full one up to rounding (0 = use every completion, e.g. PS = 0).
+    """
+    ps_min = float(ps_min)
+    if ps_min <= 0.0:
+        return 0
+    if ps_min >= 1.0:
+        return 1
+    eps = float(np.finfo(np.dtype(dtype)).eps)
+    return max(1, int(np.ceil(np.log(eps / 8.0) / np.log1p(-ps_min))))
+
+
+def _scores(kind: str, single, own, prefix, ps, n_terms: int = 0):
     """Score of every own hypothesis of a robot at grasp position len(prefix).
 
     ``own`` is the robot's tuple of own tables of orders 2..N; ``prefix`` the modelled
@@ -152,15 +171,19 @@ def _scores(kind: str, single, own, prefix, ps):
     rows = full.reshape(full.shape[0], -1)
     if kind == "A":
         return jnp.mean(rows, axis=1)  # (4.8)
+    m = rows.shape[1]
+    w = de_weights(m, ps, rows.dtype)
+    if 0 < n_terms < m:
+        top = jax.lax.top_k(rows, n_terms)[0]  # the n_terms best completions, decreasing
+        return top @ w[:n_terms]  # (4.10), tail below rounding (see de_terms)
     srt = -jnp.sort(-rows, axis=1)  # decreasing: Q(x, w_1) >= Q(x, w_2) >= ...
-    w = de_weights(rows.shape[1], ps, rows.dtype)
     return srt @ w  # (4.10)
 
 
 # ----------------------------------------------------------------------------- the kernel
 
 
-def _plan_one(tables: CoordinationTables, ps, obs_error, rot_weight, approaches: tuple):
+def _plan_one(tables: CoordinationTables, ps, obs_error, rot_weight, approaches: tuple, n_terms: int = 0):
     """All requested approaches on one problem (unbatched). Returns Plans fields."""
     TRACE_COUNT["plan"] += 1
     n = tables.n_robots
@@ -172,19 +195,24 @@ def _plan_one(tables: CoordinationTables, ps, obs_error, rot_weight, approaches:
 
     def lead(kind, r):
         if (kind, r) not in leader:
-            leader[(kind, r)] = _scores(kind, tables.single[r], tables.own[r], (), ps)
+            leader[(kind, r)] = _scores(kind, tables.single[r], tables.own[r], (), ps, n_terms)
         return leader[(kind, r)]
 
     def robot_scores(kind, r, prefix):
-        return lead(kind, r) if not prefix else _scores(kind, tables.single[r], tables.own[r], prefix, ps)
+        return lead(kind, r) if not prefix else _scores(kind, tables.single[r], tables.own[r], prefix, ps, n_terms)
 
     results = []
     for name in approaches:
-        if name == "CZ":
-            flat = jnp.where(feas, tables.true, -jnp.inf).reshape(-1)
-            i = jnp.argmax(flat)
+        if name == "CZ":  # (4.1)-(4.2): first maximum in C order, found axis by axis
+            sub = jnp.where(feas, tables.true, -jnp.inf)
             any_ = jnp.any(feas)
-            idx = jnp.stack(jnp.unravel_index(i, feas.shape)).astype(jnp.int32)
+            idx = []
+            for _ in range(n):
+                best = jnp.max(sub.reshape(sub.shape[0], -1), axis=1) if sub.ndim > 1 else sub
+                i = jnp.argmax(best).astype(jnp.int32)
+                idx.append(i)
+                sub = sub[i]
+            idx = jnp.stack(idx)
             results.append((jnp.where(any_, idx, -1), any_))
             continue
         kind = name[-2:] if name.endswith("IB") else name[-1]
@@ -255,12 +283,12 @@ def _check_ps(ps) -> None:
         raise InputError(f"ps: expected a probability of success in [0, 1], got {ps}")
 
 
-@jax.jit
-def _kernel_all(tables, ps, obs_error, rot_weight):
-    return _plan_one(tables, ps, obs_error, rot_weight, APPROACHES)
+@functools.partial(jax.jit, static_argnames=("n_terms",))
+def _kernel_all(tables, ps, obs_error, rot_weight, *, n_terms: int = 0):
+    return _plan_one(tables, ps, obs_error, rot_weight, APPROACHES, n_terms)
 
 
-_kernel_some = jax.jit(_plan_one, static_argnames=("approaches",))
+_kernel_some = jax.jit(_plan_one, static_argnames=("approaches", "n_terms"))
 
 
 def _errors(tables, noise, key):
@@ -302,7 +330,10 @@ def plan(approach: str, tables: CoordinationTables, *, ps: float = 0.5, noise: O
     if len(names) != 1:
         raise InputError(f"approach: expected one approach name, got {approach!r}")
     err, noise = _errors(tables, noise, key)
-    choice, *_ = _kernel_some(tables, jnp.asarray(ps, tables.true.dtype), err, noise.rot_weight, approaches=names)
+    dtype = tables.true.dtype
+    choice, *_ = _kernel_some(
+        tables, jnp.asarray(ps, dtype), err, noise.rot_weight, approaches=names, n_terms=de_terms(ps, dtype)
+    )
     return choice[0]
 
 
@@ -330,15 +361,18 @@ def plan_all(tables: CoordinationTables, *, ps: float = 0.5, noise: Optional[Obs
     _check_tables(tables)
     _check_ps(ps)
     err, noise = _errors(tables, noise, key)
-    choice, q, pct, ok = _kernel_all(tables, jnp.asarray(ps, tables.true.dtype), err, noise.rot_weight)
+    dtype = tables.true.dtype
+    choice, q, pct, ok = _kernel_all(
+        tables, jnp.asarray(ps, dtype), err, noise.rot_weight, n_terms=de_terms(ps, dtype)
+    )
     return Plans(choice=choice, quality=q, percent=pct, ok=ok)
 
 
-def _batched(tables, ps, obs_error, rot_weight):
-    return jax.vmap(lambda t, p, e, w: _plan_one(t, p, e, w, APPROACHES))(tables, ps, obs_error, rot_weight)
-
-
-plan_batch_kernel = jax.jit(_batched)
+@functools.partial(jax.jit, static_argnames=("n_terms",))
+def plan_batch_kernel(tables, ps, obs_error, rot_weight, *, n_terms: int = 0):
+    """jit(vmap) of the nine-approach kernel over a leading batch axis."""
+    one = lambda t, p, e, w: _plan_one(t, p, e, w, APPROACHES, n_terms)  # noqa: E731
+    return jax.vmap(one)(tables, ps, obs_error, rot_weight)
 
 
 def plan_batch(tables: CoordinationTables, ps, obs_error, rot_weight) -> Plans:
@@ -354,5 +388,7 @@ def plan_batch(tables: CoordinationTables, ps, obs_error, rot_weight) -> Plans:
         :class:`Plans` with leading axis B.
     """
     _check_tables(tables)
-    choice, q, pct, ok = plan_batch_kernel(tables, ps, obs_error, rot_weight)
+    _check_ps(ps)
+    n_terms = de_terms(float(np.min(np.asarray(ps))), tables.true.dtype)
+    choice, q, pct, ok = plan_batch_kernel(tables, ps, obs_error, rot_weight, n_terms=n_terms)
     return Plans(choice=choice, quality=q, percent=pct, ok=ok)
