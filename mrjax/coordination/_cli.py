@@ -1,0 +1,91 @@
+"""``mrjax experiment 1|2|3|4|5`` and ``mrjax sweep`` (registered by mrjax.cli)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+
+
+def _floats(s: str) -> list[float]:
+    try:
+        return [float(x) for x in s.split(",") if x.strip()]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected comma-separated numbers, got {s!r}") from None
+
+
+def _experiment(args) -> int:
+    from mrjax.coordination._experiments import run_experiment
+    from mrjax.coordination._observe import ObservationNoise
+
+    if not args.synthetic:
+        print("mrjax experiment: tables from the MJX grasp pipeline are not wired into the runners yet; "
+              "rerun with --synthetic (planar world with exact qhull ε / Q tables)", file=sys.stderr)
+        return 2
+    kwargs = {"out": args.out, "ps": args.ps}
+    if args.n is not None:
+        kwargs["n_hypotheses"] = args.n
+    if args.sigma_pos or args.sigma_rot:
+        import jax
+
+        kwargs["noise"] = ObservationNoise(args.sigma_pos, args.sigma_rot)
+        kwargs["key"] = jax.random.PRNGKey(args.seed)
+    res = run_experiment(args.number, **kwargs)
+    keys = [k for k in res if k.startswith("average")]
+    print(json.dumps({"experiment": args.number, "source": res["source"], **{k: res[k] for k in keys},
+                      "files": res.get("files", [])}, indent=2))
+    return 0
+
+
+def _sweep(args) -> int:
+    from mrjax.coordination._synthetic import synthetic_tables
+    from mrjax.coordination._sweep import run_sweep
+
+    full = {"B": "barrett", "J": "jaco"}
+    tables, labels = [], []
+    for obj in args.objects.split(","):
+        for combo in args.hands.split(","):
+            try:
+                hands = [full[c] for c in combo.strip().upper()]
+            except KeyError:
+                print(f"mrjax sweep: --hands expects combinations of B and J like BB,BJ, got {combo!r}",
+                      file=sys.stderr)
+                return 2
+            for task in (args.tasks.split(",") if args.tasks else [None]):
+                t = synthetic_tables(obj.strip(), hands, args.n, metric="q" if task else "epsilon", task=task)
+                tables.append(t)
+                labels.append(f"{obj.strip()} {combo.strip().upper()}" + (f" {task}" if task else ""))
+    summary = run_sweep(tables, labels, ps=args.ps, sigma_pos=args.sigma_pos, sigma_rot=args.sigma_rot,
+                        seeds=args.seeds, chunk=args.chunk, out=args.out, progress=not args.quiet)
+    print(json.dumps({k: summary[k] for k in ("n_problems", "n_chunks", "devices", "source")}))
+    if args.out:
+        print(f"wrote {args.out}/summary.json and summary.md")
+    return 0
+
+
+def register(subparsers) -> None:
+    """Add ``experiment`` and ``sweep`` to the ``mrjax`` command line."""
+    p = subparsers.add_parser("experiment", help="rerun an experiment of Ch. 5.2 (Tables 5.1-5.8)")
+    p.add_argument("number", type=int, choices=[1, 2, 3, 4, 5])
+    p.add_argument("--synthetic", action="store_true", help="use the synthetic planar world's exact tables")
+    p.add_argument("--out", default="mrjax_out", help="output folder (default mrjax_out)")
+    p.add_argument("--n", type=int, default=None, help="hypotheses per hand (default: as in the dissertation)")
+    p.add_argument("--ps", type=float, default=0.5, help="probability of success PS of (4.10)")
+    p.add_argument("--sigma-pos", type=float, default=0.0, help="observation position noise [m]")
+    p.add_argument("--sigma-rot", type=float, default=0.0, help="observation rotation noise [rad]")
+    p.add_argument("--seed", type=int, default=0)
+    p.set_defaults(func=_experiment)
+
+    s = subparsers.add_parser("sweep", help="approaches x objects x hands x tasks x PS x noise, batched")
+    s.add_argument("--objects", default="box,household5")
+    s.add_argument("--hands", default="BB,BJ,JB", help="comma-separated combinations, e.g. BB,BJ,JJ,BBJ")
+    s.add_argument("--tasks", default="", help="comma-separated tasks T1-T6 (Q-metric); empty: ε")
+    s.add_argument("--n", type=int, default=20, help="hypotheses per hand")
+    s.add_argument("--ps", type=_floats, default=[0.1, 0.5, 0.9])
+    s.add_argument("--sigma-pos", type=_floats, default=[0.0, 0.02, 0.05])
+    s.add_argument("--sigma-rot", type=_floats, default=[0.0])
+    s.add_argument("--seeds", type=int, default=4)
+    s.add_argument("--chunk", type=int, default=256)
+    s.add_argument("--out", default="mrjax_out/sweep")
+    s.add_argument("--quiet", action="store_true")
+    s.set_defaults(func=_sweep)
