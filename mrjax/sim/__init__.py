@@ -1,1 +1,11 @@
-"""mrjax.sim (work in progress)."""
+"""mrjax.sim: grasp closing in MuJoCo MJX / MuJoCo C and hand-hand collisions (Ch. 5.1, 6.2).
+
+- :func:`close_hands`: hypotheses -> :class:`GraspSet` (approach until contact,
+  then GraspIt!-style auto-grasp), batched in MJX or serial/multiprocess in MuJoCo C.
+- :class:`CloseConfig`: step counts and tolerances of the closing search.
+"""
+
+from mrjax.sim._close import CloseConfig, close_hands, make_scene, n_collision_calls
+from mrjax.sim._graspset import GraspSet
+
+__all__ = ["CloseConfig", "GraspSet", "close_hands", "make_scene", "n_collision_calls"]
