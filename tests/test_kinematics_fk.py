@@ -69,25 +69,25 @@ def test_published_dimensions():
     assert jaco.n_dof == 6 and float(jnp.max(jaco.q_max)) < 7.0  # radians, not degrees
 
 
+def _perturbed(Q, h):
+    """(k, n) -> (k, n, 2, n): Q ± h e_i for every joint i."""
+    n = Q.shape[-1]
+    E = h * np.eye(n)
+    return np.stack([Q[:, None, :] + E[None], Q[:, None, :] - E[None]], axis=2)
+
+
 @pytest.mark.parametrize("name", NAMES)
 def test_geometric_jacobian_vs_central_differences(name):
     arm = mk.load_arm(name)
-    rng = np.random.default_rng(3)
-    Q = _sample(arm, rng, 10)
+    Q = _sample(arm, np.random.default_rng(3), 16)
     h = 1e-6
     T0, J = mk.fk_and_jacobian(arm, Q)
-    for k in range(len(Q)):
-        for i in range(arm.n_dof):
-            dq = np.zeros(arm.n_dof)
-            dq[i] = h
-            Tp = np.asarray(mk.forward_kinematics(arm, Q[k] + dq))
-            Tm = np.asarray(mk.forward_kinematics(arm, Q[k] - dq))
-            v = (Tp[:3, 3] - Tm[:3, 3]) / (2 * h)
-            Rdot = (Tp[:3, :3] - Tm[:3, :3]) / (2 * h)
-            W = Rdot @ np.asarray(T0[k, :3, :3]).T  # = S(ω)
-            w = np.array([W[2, 1], W[0, 2], W[1, 0]])
-            np.testing.assert_allclose(J[k, :3, i], v, atol=1e-8)
-            np.testing.assert_allclose(J[k, 3:, i], w, atol=1e-8)
+    Tpm = np.asarray(mk.forward_kinematics(arm, _perturbed(Q, h)))  # (k, n, 2, 4, 4)
+    v = (Tpm[:, :, 0, :3, 3] - Tpm[:, :, 1, :3, 3]) / (2 * h)  # (k, n, 3)
+    W = (Tpm[:, :, 0, :3, :3] - Tpm[:, :, 1, :3, :3]) / (2 * h) @ np.swapaxes(np.asarray(T0)[:, None, :3, :3], -1, -2)
+    w = np.stack([W[..., 2, 1], W[..., 0, 2], W[..., 1, 0]], -1)
+    np.testing.assert_allclose(np.asarray(J[:, :3]), np.swapaxes(v, 1, 2), atol=1e-8)
+    np.testing.assert_allclose(np.asarray(J[:, 3:]), np.swapaxes(w, 1, 2), atol=1e-8)
 
 
 def test_world_frame_and_base_option():
@@ -173,25 +173,34 @@ def test_singular_configuration_is_finite_and_differentiable():
     assert np.all(np.isfinite(g))
 
 
-@pytest.mark.parametrize("rep", ["rpy", "zyz", "rotvec"])
-def test_analytic_jacobian_vs_fd_of_minimal_representation(rep):
-    for name in NAMES:
-        arm = mk.load_arm(name)
-        Q = _sample(arm, np.random.default_rng(7), 8)
+@pytest.mark.parametrize("name", NAMES)
+def test_analytic_jacobian_vs_fd_of_minimal_representation(name):
+    arm = mk.load_arm(name)
+    Q = _sample(arm, np.random.default_rng(7), 12)
+    h = 1e-6
+    Tpm = mk.forward_kinematics(arm, _perturbed(Q, h))
+    T0 = mk.forward_kinematics(arm, Q)
+    checked = 0
+    for rep in ("rpy", "zyz", "rotvec"):
         Ja = np.asarray(mk.analytic_jacobian(arm, Q, rep=rep))
-        h = 1e-6
+        x0, xpm = _pose_vectors_padded(T0, Tpm, rep)  # (k, 6), (k, n, 2, 6)
+        d = xpm[:, :, 0] - xpm[:, :, 1]
+        d[..., 3:] = (d[..., 3:] + np.pi) % (2 * np.pi) - np.pi  # angle wrap of Euler angles
+        fd = np.swapaxes(d / (2 * h), 1, 2)  # (k, 6, n)
         for k in range(len(Q)):
-            x0 = np.asarray(mk.pose_vector(mk.forward_kinematics(arm, Q[k]), rep=rep))
-            if not _rep_regular(x0[3:], rep):
-                continue
-            for i in range(arm.n_dof):
-                dq = np.zeros(arm.n_dof)
-                dq[i] = h
-                xp = np.asarray(mk.pose_vector(mk.forward_kinematics(arm, Q[k] + dq), rep=rep))
-                xm = np.asarray(mk.pose_vector(mk.forward_kinematics(arm, Q[k] - dq), rep=rep))
-                d = xp - xm
-                d[3:] = (d[3:] + np.pi) % (2 * np.pi) - np.pi  # angle wrap for Euler reps
-                np.testing.assert_allclose(Ja[k, :, i], d / (2 * h), atol=1e-6 * max(1.0, np.abs(Ja[k, :, i]).max()))
+            if _rep_regular(x0[k, 3:], rep):
+                np.testing.assert_allclose(Ja[k], fd[k], atol=1e-6 * max(1.0, np.abs(Ja[k]).max()))
+                checked += 1
+    assert checked >= 24
+
+
+def _pose_vectors_padded(T0, Tpm, rep, rows=12 * 15):
+    """pose_vector of T0 and Tpm in one call of a fixed shape (one compile for every arm)."""
+    k, n = Tpm.shape[:2]
+    flat = np.concatenate([np.asarray(T0), np.asarray(Tpm).reshape(-1, 4, 4)])
+    pad = np.broadcast_to(np.eye(4), (rows - len(flat), 4, 4))
+    x = np.asarray(mk.pose_vector(np.concatenate([flat, pad]), rep=rep))
+    return x[:k], x[k : k + k * n * 2].reshape(k, n, 2, 6)
 
 
 def _rep_regular(phi, rep):

@@ -201,6 +201,11 @@ def pose_vector(T, *, rep: str = "rpy"):
     T = as_float_array(T, "T")
     if T.ndim < 2 or T.shape[-2:] != (4, 4):
         raise InputError(f"T: expected shape (..., 4, 4), got {tuple(T.shape)}")
+    return _pose_vector(T, rep=rep)
+
+
+@functools.partial(jax.jit, static_argnames=("rep",))
+def _pose_vector(T, *, rep: str):
     return jnp.concatenate([T[..., :3, 3], matrix_to_rep(T[..., :3, :3], rep)], axis=-1)
 
 
