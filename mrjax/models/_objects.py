@@ -40,14 +40,13 @@ from __future__ import annotations
 
 import dataclasses
 import functools
-import hashlib
 from typing import Callable
 
 import numpy as np
 import trimesh
 
 from mrjax._errors import InputError
-from mrjax.models._primitives import Primitive, fit_primitives, make_T, rot_to_z
+from mrjax.models._primitives import Primitive, make_T, mesh_sha256, rot_to_z
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -107,14 +106,6 @@ class Object:
         )
 
 
-def mesh_sha256(mesh: trimesh.Trimesh) -> str:
-    """Hex SHA-256 of ``mesh.vertices`` (float64, C order) and ``mesh.faces`` (int64)."""
-    h = hashlib.sha256()
-    h.update(np.ascontiguousarray(mesh.vertices, dtype=np.float64).tobytes())
-    h.update(np.ascontiguousarray(mesh.faces, dtype=np.int64).tobytes())
-    return h.hexdigest()
-
-
 def object_from_mesh(
     name: str,
     mesh_model: trimesh.Trimesh,
@@ -154,9 +145,9 @@ def object_from_mesh(
         if prims:
             coll = tuple(p.mesh() for p in prims)
         else:
-            from mrjax.models._primitives import convex_parts_from_labels
+            from mrjax.models._primitives import convex_parts_from_labels, fit_primitives_cached
 
-            coll = tuple(convex_parts_from_labels(mesh, fit_primitives(mesh)))
+            coll = tuple(convex_parts_from_labels(mesh, fit_primitives_cached(mesh)))
     else:
         coll = tuple(m.copy().apply_transform(T_obj_model) for m in collision_model)
     if T_ref_model is not None:

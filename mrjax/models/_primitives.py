@@ -22,6 +22,8 @@ convex collision parts of scanned meshes come from the same voxel split
 from __future__ import annotations
 
 import dataclasses
+import functools
+import hashlib
 from typing import Any, Mapping
 
 import numpy as np
@@ -162,6 +164,44 @@ class VoxelGrid:
         return out
 
 
+def raster_pairs(xy: np.ndarray, origin, pitch: float, shape) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Grid points ``origin + pitch * (i, j)`` inside 2-D triangles ``xy (F, 3, 2)``.
+
+    The scan-conversion step shared by the voxeliser and the depth renderer of
+    :mod:`mrjax.models._scan`: every triangle is paired with the grid points of
+    its bounding box and kept where the 2-D barycentric coordinates are all
+    non-negative.
+
+    Returns:
+        ``f`` triangle index, ``i``, ``j`` grid indices, and ``bary (K, 3)``
+        barycentric coordinates of each (triangle, grid point) pair.
+    """
+    origin = np.asarray(origin, dtype=np.float64)
+    lo, hi = xy.min(1), xy.max(1)
+    i0 = np.clip(np.ceil((lo[:, 0] - origin[0]) / pitch), 0, shape[0] - 1).astype(np.int64)
+    i1 = np.clip(np.floor((hi[:, 0] - origin[0]) / pitch), -1, shape[0] - 1).astype(np.int64)
+    j0 = np.clip(np.ceil((lo[:, 1] - origin[1]) / pitch), 0, shape[1] - 1).astype(np.int64)
+    j1 = np.clip(np.floor((hi[:, 1] - origin[1]) / pitch), -1, shape[1] - 1).astype(np.int64)
+    ni = np.maximum(i1 - i0 + 1, 0)
+    nj = np.maximum(j1 - j0 + 1, 0)
+    cnt = ni * nj
+    f = np.repeat(np.arange(len(xy)), cnt)
+    loc = np.arange(cnt.sum()) - np.repeat(np.cumsum(cnt) - cnt, cnt)  # index within each bbox
+    ii = i0[f] + loc // np.maximum(nj[f], 1)
+    jj = j0[f] + loc % np.maximum(nj[f], 1)
+    px = origin[0] + pitch * ii
+    py = origin[1] + pitch * jj
+    ax, ay, bx, by, cx, cy = xy[f, 0, 0], xy[f, 0, 1], xy[f, 1, 0], xy[f, 1, 1], xy[f, 2, 0], xy[f, 2, 1]
+    det = (by - cy) * (ax - cx) + (cx - bx) * (ay - cy)
+    ok = np.abs(det) > 1e-300
+    sdet = np.where(ok, det, 1.0)
+    l1 = ((by - cy) * (px - cx) + (cx - bx) * (py - cy)) / sdet
+    l2 = ((cy - ay) * (px - cx) + (ax - cx) * (py - cy)) / sdet
+    l3 = 1.0 - l1 - l2
+    inside = ok & (l1 >= 0) & (l2 >= 0) & (l3 >= 0)
+    return f[inside], ii[inside], jj[inside], np.stack([l1, l2, l3], axis=1)[inside]
+
+
 def voxelize_solid(mesh: trimesh.Trimesh, pitch: float) -> VoxelGrid:
     """Voxelise the solid bounded by ``mesh`` (closed) by z-column ray parity.
 
@@ -178,33 +218,8 @@ def voxelize_solid(mesh: trimesh.Trimesh, pitch: float) -> VoxelGrid:
     origin = lo - pitch + shift
     shape = np.ceil((hi - origin) / pitch).astype(int) + 2
     tri = mesh.triangles  # (F, 3, 3)
-    a, b, c = tri[:, 0], tri[:, 1], tri[:, 2]
-    i0 = np.clip(np.ceil((tri[:, :, 0].min(1) - origin[0]) / pitch), 0, shape[0] - 1).astype(np.int64)
-    i1 = np.clip(np.floor((tri[:, :, 0].max(1) - origin[0]) / pitch), -1, shape[0] - 1).astype(np.int64)
-    j0 = np.clip(np.ceil((tri[:, :, 1].min(1) - origin[1]) / pitch), 0, shape[1] - 1).astype(np.int64)
-    j1 = np.clip(np.floor((tri[:, :, 1].max(1) - origin[1]) / pitch), -1, shape[1] - 1).astype(np.int64)
-    ni = np.maximum(i1 - i0 + 1, 0)
-    nj = np.maximum(j1 - j0 + 1, 0)
-    cnt = ni * nj
-    f = np.repeat(np.arange(len(tri)), cnt)
-    # local index within each triangle's bbox of columns
-    start = np.repeat(np.cumsum(cnt) - cnt, cnt)
-    loc = np.arange(cnt.sum()) - start
-    ii = i0[f] + loc // np.maximum(nj[f], 1)
-    jj = j0[f] + loc % np.maximum(nj[f], 1)
-    px = origin[0] + pitch * ii
-    py = origin[1] + pitch * jj
-    # 2-D barycentric coordinates of the column in the triangle's xy projection
-    ax, ay, bx, by, cx, cy = a[f, 0], a[f, 1], b[f, 0], b[f, 1], c[f, 0], c[f, 1]
-    det = (by - cy) * (ax - cx) + (cx - bx) * (ay - cy)
-    ok = np.abs(det) > 1e-300
-    sdet = np.where(ok, det, 1.0)
-    l1 = ((by - cy) * (px - cx) + (cx - bx) * (py - cy)) / sdet
-    l2 = ((cy - ay) * (px - cx) + (ax - cx) * (py - cy)) / sdet
-    l3 = 1.0 - l1 - l2
-    inside = ok & (l1 >= 0) & (l2 >= 0) & (l3 >= 0)
-    z = l1 * a[f, 2] + l2 * b[f, 2] + l3 * c[f, 2]
-    ii, jj, z = ii[inside], jj[inside], z[inside]
+    f, ii, jj, bary = raster_pairs(tri[:, :, :2], origin[:2], pitch, shape[:2])
+    z = np.sum(bary * tri[f, :, 2], axis=1)
     kk = np.clip(np.floor((z - origin[2]) / pitch).astype(np.int64) + 1, 0, shape[2])
     counts = np.zeros((shape[0], shape[1], shape[2] + 1), dtype=np.int64)
     np.add.at(counts, (ii, jj, kk), 1)
@@ -342,25 +357,52 @@ def _merge(parts: list, grid: VoxelGrid, min_iou: float) -> list:
     union IoU is merged first.
     """
     parts = list(parts)
+    memo: dict[tuple[int, int], tuple[float, Primitive] | None] = {}
+    ids = list(range(len(parts)))  # stable ids so that evaluated pairs are not refitted
+    next_id = len(parts)
     while True:
         best = None
         fitted = [k for k, (_, pr, _) in enumerate(parts) if pr is not None]
         boxes = {k: (parts[k][0].min(0), parts[k][0].max(0)) for k in fitted}
         for i_, i in enumerate(fitted):
             for j in fitted[i_ + 1 :]:
-                gap = np.maximum(boxes[j][0] - boxes[i][1], boxes[i][0] - boxes[j][1])
-                if np.max(gap) > _MERGE_GAP:
-                    continue
-                ni, nj = len(parts[i][0]), len(parts[j][0])
-                need = max(min_iou, (ni * parts[i][2] + nj * parts[j][2]) / (ni + nj) - _MERGE_SLACK)
-                idx = np.concatenate([parts[i][0], parts[j][0]])
-                prim, iou = fit_primitive(grid.centers(idx), grid.pitch)
-                if iou >= need and (best is None or iou > best[0]):
-                    best = (iou, i, j, idx, prim)
+                key = (ids[i], ids[j])
+                if key not in memo:
+                    memo[key] = None
+                    gap = np.maximum(boxes[j][0] - boxes[i][1], boxes[i][0] - boxes[j][1])
+                    if np.max(gap) <= _MERGE_GAP:
+                        ni, nj = len(parts[i][0]), len(parts[j][0])
+                        need = max(min_iou, (ni * parts[i][2] + nj * parts[j][2]) / (ni + nj) - _MERGE_SLACK)
+                        prim, iou = fit_primitive(grid.centers(np.concatenate([parts[i][0], parts[j][0]])), grid.pitch)
+                        if iou >= need:
+                            memo[key] = (iou, prim)
+                if memo[key] is not None and (best is None or memo[key][0] > best[0]):
+                    best = (memo[key][0], i, j, memo[key][1])
         if best is None:
             return parts
-        iou, i, j, idx, prim = best
+        iou, i, j, prim = best
+        idx = np.concatenate([parts[i][0], parts[j][0]])
         parts = [pt for k, pt in enumerate(parts) if k not in (i, j)] + [(idx, prim, iou)]
+        ids = [q for k, q in enumerate(ids) if k not in (i, j)] + [next_id]
+        next_id += 1
+
+
+def _absorb_small(parts: list, grid: VoxelGrid, min_count: float) -> list:
+    """Give the voxels of parts smaller than ``min_count`` to the nearest large part (its primitive is kept)."""
+    from scipy.spatial import cKDTree
+
+    big = [pt for pt in parts if len(pt[0]) >= min_count and pt[1] is not None]
+    small = [pt for pt in parts if not (len(pt[0]) >= min_count and pt[1] is not None)]
+    if not big or not small:
+        return parts
+    owner = np.concatenate([np.full(len(pt[0]), k) for k, pt in enumerate(big)])
+    tree = cKDTree(np.concatenate([pt[0] for pt in big]))
+    extra: list[list[np.ndarray]] = [[] for _ in big]
+    for comp, _, _ in small:
+        _, nn = tree.query(comp)
+        for k in np.unique(owner[nn]):
+            extra[k].append(comp[owner[nn] == k])
+    return [(np.concatenate([comp] + extra[k]), prim, iou) for k, (comp, prim, iou) in enumerate(big)]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -392,6 +434,7 @@ def fit_primitives(
     max_depth: int = 6,
     n_cuts: int = 4,
     min_voxels: int = 8,
+    absorb_fraction: float = 0.01,
 ) -> Decomposition:
     """Decompose a closed mesh into boxes, cylinders and spheres automatically.
 
@@ -415,6 +458,9 @@ def fit_primitives(
         max_depth: maximum number of nested cuts.
         n_cuts: candidate cut positions per axis.
         min_voxels: parts with fewer voxels get no primitive.
+        absorb_fraction: parts holding less than this fraction of all voxels
+            (slivers of a noisy surface) join the nearest larger part's
+            voxels and get no primitive of their own.
 
     Returns:
         A :class:`Decomposition`.
@@ -471,6 +517,7 @@ def fit_primitives(
                 recurse(comp[best[1] == k], depth + 1)
 
     recurse(idx_all, 0)
+    parts = _absorb_small(parts, grid, absorb_fraction * len(idx_all))
     parts = _merge(parts, grid, min_iou)
     parts.sort(key=lambda t: (t[1] is None, -len(t[0])))
     labels = -np.ones(grid.occ.shape, dtype=np.int64)
@@ -479,6 +526,24 @@ def fit_primitives(
     prims = tuple(pr for _, pr, _ in parts if pr is not None)
     ious = tuple(f for _, pr, f in parts if pr is not None)
     return Decomposition(primitives=prims, ious=ious, labels=labels, grid=grid, n_parts=len(parts))
+
+
+@functools.lru_cache(maxsize=64)
+def _fit_cached(key: str, mesh: trimesh.Trimesh, resolution: int, min_iou: float) -> Decomposition:
+    return fit_primitives(mesh, resolution=resolution, min_iou=min_iou)
+
+
+def fit_primitives_cached(mesh: trimesh.Trimesh, *, resolution: int = 64, min_iou: float = 0.85) -> Decomposition:
+    """:func:`fit_primitives` memoised on the mesh's SHA-256 and the settings (meshes must not be mutated)."""
+    return _fit_cached(mesh_sha256(mesh), mesh, int(resolution), float(min_iou))
+
+
+def mesh_sha256(mesh: trimesh.Trimesh) -> str:
+    """Hex SHA-256 of ``mesh.vertices`` (float64, C order) and ``mesh.faces`` (int64)."""
+    h = hashlib.sha256()
+    h.update(np.ascontiguousarray(mesh.vertices, dtype=np.float64).tobytes())
+    h.update(np.ascontiguousarray(mesh.faces, dtype=np.int64).tobytes())
+    return h.hexdigest()
 
 
 def convex_parts_from_labels(mesh: trimesh.Trimesh, dec: Decomposition, *, n_samples: int = 20000, seed: int = 0) -> list[trimesh.Trimesh]:

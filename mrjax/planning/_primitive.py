@@ -27,12 +27,10 @@ thumb, pre-shape) space, which is deterministic.
 
 from __future__ import annotations
 
-import functools
-
 import numpy as np
 
 from mrjax._errors import InputError
-from mrjax.models._primitives import Decomposition, Primitive, fit_primitives, voxelize_solid
+from mrjax.models._primitives import Decomposition, Primitive, fit_primitives_cached, voxelize_solid
 from mrjax.planning._hypotheses import Hypotheses
 from mrjax.planning._path import (
     _unit,
@@ -49,11 +47,6 @@ from mrjax.planning._path import (
 _MAX_LEVEL = 48
 
 
-@functools.lru_cache(maxsize=32)
-def _decompose_cached(key: str, mesh, resolution: int, min_iou: float) -> Decomposition:
-    return fit_primitives(mesh, resolution=resolution, min_iou=min_iou)
-
-
 def decompose(obj, *, resolution: int = 64, min_iou: float = 0.85) -> Decomposition:
     """Automatic primitive decomposition of ``obj.mesh`` (cached per mesh hash and settings).
 
@@ -64,9 +57,7 @@ def decompose(obj, *, resolution: int = 64, min_iou: float = 0.85) -> Decomposit
     ['cylinder']
     """
     check_object(obj)
-    from mrjax.models._objects import mesh_sha256
-
-    return _decompose_cached(mesh_sha256(obj.mesh), obj.mesh, int(resolution), float(min_iou))
+    return fit_primitives_cached(obj.mesh, resolution=resolution, min_iou=min_iou)
 
 
 def _grid(m: int) -> np.ndarray:
