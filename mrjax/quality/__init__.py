@@ -1,5 +1,61 @@
 """Grasp quality (dissertation Ch. 3): contact models, wrench spaces, metrics."""
 
 from mrjax.quality._containers import ContactSet, WrenchSet
+from mrjax.quality._epa import Buffers, DEFAULT_BUFFERS
+from mrjax.quality._epsilon import (
+    EpsilonResult,
+    epsilon,
+    epsilon_info,
+    epsilon_kernel,
+    force_closure,
+)
+from mrjax.quality._wrenches import (
+    concat_wrenches,
+    friction_cone_edges,
+    max_radius_torque_scale,
+    primitive_wrenches,
+    tangent_basis,
+)
 
-__all__ = ["ContactSet", "WrenchSet"]
+__all__ = [
+    "Buffers",
+    "ContactSet",
+    "DEFAULT_BUFFERS",
+    "EpsilonResult",
+    "WrenchSet",
+    "concat_wrenches",
+    "epsilon",
+    "epsilon_info",
+    "epsilon_kernel",
+    "force_closure",
+    "friction_cone_edges",
+    "max_radius_torque_scale",
+    "primitive_wrenches",
+    "tangent_basis",
+]
+
+# Tables, Q-distance and tasks (added by the lead; keep below the kernel exports).
+from mrjax.quality._qdistance import QDistanceInfo, q_distance, q_distance_info  # noqa: E402
+from mrjax.quality._tables import pair_table, single_table, tuple_table  # noqa: E402
+from mrjax.quality._table import QualityTable  # noqa: E402
+from mrjax.quality._tasks import TASK_NAMES, Task, load_task  # noqa: E402
+
+
+def list_tasks() -> list[str]:
+    """Names of the tasks T1-T6 of Experiment 2 (data/tasks)."""
+    return list(TASK_NAMES)
+
+
+__all__ += [
+    "QDistanceInfo",
+    "QualityTable",
+    "TASK_NAMES",
+    "Task",
+    "list_tasks",
+    "load_task",
+    "pair_table",
+    "q_distance",
+    "q_distance_info",
+    "single_table",
+    "tuple_table",
+]

@@ -1,0 +1,328 @@
+"""The exact epsilon metric (3.16, 3.22) and force closure, L1 (3.14-3.15) and L-infinity (3.12-3.13).
+
+``epsilon_kernel`` is written for ONE wrench set and is lifted with
+``jax.vmap``; the public :func:`epsilon` / :func:`epsilon_info` flatten the batch,
+run it in chunks, and recompute problems whose fixed buffers overflowed with
+larger buffers (never returning an uncertified number silently). The search is
+the certified expanding-polytope search of :mod:`mrjax.quality._epa`; the value
+is then recomputed differentiably from the 6 wrenches (L1) or wrench sums
+(L-infinity) spanning the active facet, so gradients flow to contact points,
+normals and friction through :func:`mrjax.quality.primitive_wrenches`.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+import warnings
+from typing import Optional
+
+import jax
+import jax.numpy as jnp
+import jax_dataclasses as jdc
+import numpy as np
+from jax import lax
+from jaxtyping import Array, Bool, Float, Int
+
+from mrjax._errors import InputError, NotCertifiedError
+from mrjax._validate import as_float_array, check_finite, is_concrete
+from mrjax.quality._containers import WrenchSet
+from mrjax.quality._epa import DEFAULT_BUFFERS, Buffers, epa_search, facet_plane, gather_vertices
+
+NORMS = ("L1", "Linf", "Linf_sum")
+#: First-pass buffers of the eager API (overflowing problems are retried with DEFAULT_BUFFERS and larger).
+FAST_BUFFERS = Buffers(vmax=64, fmax=512, vismax=64, hmax=128)
+RETRY_BUFFERS = (DEFAULT_BUFFERS, DEFAULT_BUFFERS.scaled(2), DEFAULT_BUFFERS.scaled(4))
+#: Incremented each time ``epsilon_kernel`` is traced (tests check it traces once per shape).
+TRACE_COUNT = {"epsilon_kernel": 0}
+
+
+@jdc.pytree_dataclass
+class EpsilonResult:
+    """Result of :func:`epsilon_info` (batch shape ``(...)``).
+
+    Attributes:
+        value: epsilon (or the Q-gauge distance when ``gauge_vertices`` was
+            given); 0 where not force closure.
+        force_closure: the origin is interior to the wrench space.
+        certified: the value is exact (False only when buffers overflowed; the
+            eager API retries those, so it is all True there unless it raised).
+        n_iter: search iterations.
+        n_vertices: vertices of the inner polytope at the end.
+        max_facets: most facets held at once.
+        max_visible: most facets removed in one step.
+        max_horizon: most facets added in one step.
+        facet_wrench_ids: ``(..., 6, G)`` wrench indices spanning the active
+            facet (G = 1 for L1; one per contact for L-infinity, -1 for a
+            contact without wrenches).
+    """
+
+    value: Float[Array, "*batch"]
+    force_closure: Bool[Array, "*batch"]
+    certified: Bool[Array, "*batch"]
+    n_iter: Int[Array, "*batch"]
+    n_vertices: Int[Array, "*batch"]
+    max_facets: Int[Array, "*batch"]
+    max_visible: Int[Array, "*batch"]
+    max_horizon: Int[Array, "*batch"]
+    facet_wrench_ids: Int[Array, "*batch 6 G"]
+
+
+def _members(mask, contact_index, n_contacts: int, norm: str):
+    if norm == "L1":
+        return mask[None, :]  # one group: hull of the union (3.15)
+    cid = jnp.asarray(contact_index, jnp.int32)
+    return (cid[None, :] == jnp.arange(n_contacts, dtype=jnp.int32)[:, None]) & mask[None, :]
+
+
+def epsilon_kernel(
+    w: jax.Array,
+    mask: jax.Array,
+    contact_index: jax.Array,
+    gauge_vertices: Optional[jax.Array] = None,
+    *,
+    n_contacts: int,
+    norm: str = "L1",
+    buffers: Buffers = DEFAULT_BUFFERS,
+) -> EpsilonResult:
+    """Exact epsilon of ONE wrench set (vmap it over pairs / batches), differentiable.
+
+    Implements (3.16) / (3.22) for ``norm="L1"`` (hull of the union of the
+    primitive wrenches, (3.15), (3.21)) and the L-infinity variant (3.12):
+    ``norm="Linf"`` is the wrench set of (3.12), every finger's force bounded
+    by 1 (``a_jk >= 0, sum_k a_jk <= 1``), i.e. the Minkowski sum over contacts
+    of ``CH({0, w_j1, ..., w_jm})``; ``norm="Linf_sum"`` is the hull (3.13)
+    read literally, the Minkowski sum of the point sets without the zero
+    force (every finger pushes with unit normal force; the origin is then
+    often outside). With ``gauge_vertices`` (vertices ``u_k (K, 6)`` of
+    a polytope Q containing the origin) it returns instead the exact inside
+    Q-distance ``|d⁻_Q| = min_f d_f / max_k n_f . u_k`` (3.17) over the facets of
+    the wrench hull.
+
+    Gradients: the search runs on ``stop_gradient`` inputs; the value is
+    recomputed from the active facet's vertices gathered from ``w`` (zero
+    gradient where not force closure, finite everywhere).
+
+    Args:
+        w: ``(W, 6)`` primitive wrenches.
+        mask: ``(W,)`` bool.
+        contact_index: ``(W,)`` int contact of each wrench (used for L-infinity).
+        gauge_vertices: optional ``(K, 6)``.
+        n_contacts: static number of contacts (groups for L-infinity).
+        norm: static ``"L1"``, ``"Linf"`` or ``"Linf_sum"``.
+        buffers: static :class:`Buffers`.
+
+    Returns:
+        :class:`EpsilonResult` with scalar fields.
+    """
+    TRACE_COUNT["epsilon_kernel"] += 1
+    member = _members(mask, contact_index, n_contacts, norm)
+    gv = None if gauge_vertices is None else lax.stop_gradient(gauge_vertices.astype(w.dtype))
+    out = epa_search(lax.stop_gradient(w), member, gv, with_origin=norm == "Linf", buffers=buffers)
+    c = lax.stop_gradient(out.centre)
+    X = gather_vertices(w, out.facet_vertex_ids)  # (6, 6)
+    X_safe = jnp.broadcast_to(c, (6, 6)) + jnp.eye(6, dtype=w.dtype)
+    X = jnp.where(out.interior, X, X_safe)
+    n, d = facet_plane(X, c)
+    if gv is not None:
+        g = jnp.max(gv @ n)
+        d = d / jnp.where(g > 0, g, 1.0)
+    value = jnp.where(out.interior, d, out.value)
+    return EpsilonResult(
+        value=value,
+        force_closure=out.interior,
+        certified=out.certified,
+        n_iter=out.n_iter,
+        n_vertices=out.n_vertices,
+        max_facets=out.max_facets,
+        max_visible=out.max_visible,
+        max_horizon=out.max_horizon,
+        facet_wrench_ids=out.facet_vertex_ids,
+    )
+
+
+@functools.partial(jax.jit, static_argnames=("n_contacts", "norm", "buffers", "has_gauge"))
+def _batched(w, mask, cidx, gv, *, n_contacts, norm, buffers, has_gauge):
+    kern = functools.partial(epsilon_kernel, n_contacts=n_contacts, norm=norm, buffers=buffers)
+    one = (lambda ab: kern(ab[0], ab[1], cidx, gv)) if has_gauge else (lambda ab: kern(ab[0], ab[1], cidx))
+    if jax.default_backend() == "cpu":
+        # On CPU the per-problem while loop is op-overhead bound; a sequential map lets each problem stop
+        # at its own iteration count (about 3x faster than vmap, measured). Accelerators use vmap.
+        return lax.map(one, (w, mask))
+    return jax.vmap(one)((w, mask))
+
+
+def _default_chunk() -> int:
+    return 32768 if jax.default_backend() != "cpu" else 1024
+
+
+def _check(ws, norm, gauge_vertices):
+    if not isinstance(ws, WrenchSet):
+        raise InputError(f"ws: expected a WrenchSet (see primitive_wrenches), got {type(ws).__name__}")
+    if norm not in NORMS:
+        raise InputError(f"norm: expected one of {NORMS}, got {norm!r}")
+    if ws.w.ndim < 2 or ws.w.shape[-1] != 6:
+        raise InputError(f"ws.w: expected shape (..., W, 6), got {tuple(ws.w.shape)}")
+    if ws.mask.shape != ws.w.shape[:-1]:
+        raise InputError(f"ws.mask: expected shape {tuple(ws.w.shape[:-1])}, got {tuple(ws.mask.shape)}")
+    if tuple(np.shape(ws.contact_index)) != (ws.w.shape[-2],):
+        raise InputError(f"ws.contact_index: expected shape ({ws.w.shape[-2]},), got {tuple(np.shape(ws.contact_index))}")
+    check_finite(ws.w, "ws.w")
+    if gauge_vertices is not None:
+        gauge_vertices = as_float_array(gauge_vertices, "gauge_vertices")
+        if gauge_vertices.ndim != 2 or gauge_vertices.shape[-1] != 6 or gauge_vertices.shape[0] < 1:
+            raise InputError(f"gauge_vertices: expected shape (K, 6), got {tuple(gauge_vertices.shape)}")
+        check_finite(gauge_vertices, "gauge_vertices")
+        gauge_vertices = gauge_vertices.astype(ws.w.dtype)
+    return gauge_vertices
+
+
+def _warn_uncertified(all_ok):
+    if not bool(all_ok):
+        warnings.warn(
+            "mrjax.quality.epsilon: some problems overflowed the kernel buffers under jit; their values are "
+            "lower bounds flagged certified=False (call epsilon_info eagerly to recompute them)",
+            RuntimeWarning,
+            stacklevel=2,
+        )
+
+
+def _run_chunks(w, mask, cidx, gv, *, n_contacts, norm, buffers, chunk):
+    B = w.shape[0]
+    outs = []
+    for s in range(0, B, chunk):
+        wb, mb = w[s : s + chunk], mask[s : s + chunk]
+        n = wb.shape[0]
+        # Few distinct shapes (each costs a compile): on CPU (sequential map) padding is nearly free,
+        # so always pad to the chunk; on accelerators (vmap) pad to a power of two.
+        if jax.default_backend() == "cpu" or B > chunk:
+            size = chunk
+        else:
+            size = max(8, 1 << (n - 1).bit_length())
+        if n < size:  # pad with empty (all-masked) problems: they stop at once
+            wb = jnp.concatenate([wb, jnp.zeros((size - n,) + wb.shape[1:], wb.dtype)])
+            mb = jnp.concatenate([mb, jnp.zeros((size - n,) + mb.shape[1:], bool)])
+        r = _batched(wb, mb, cidx, gv, n_contacts=n_contacts, norm=norm, buffers=buffers, has_gauge=gv is not None)
+        outs.append(jax.tree.map(lambda a: a[:n], r))
+    return jax.tree.map(lambda *a: jnp.concatenate(a), *outs)
+
+
+def epsilon_info(
+    ws: WrenchSet,
+    *,
+    norm: str = "L1",
+    gauge_vertices=None,
+    chunk_size: Optional[int] = None,
+    buffers: Optional[Buffers] = None,
+) -> EpsilonResult:
+    """Exact epsilon (3.16) with diagnostics, over any batch shape.
+
+    Eagerly, problems are solved in chunks of ``chunk_size`` with small
+    buffers first; any problem whose buffers overflowed is recomputed with
+    larger ones, and :class:`NotCertifiedError` is raised if even the largest
+    fail. Under ``jit``/``grad`` (traced inputs) one vmapped pass with
+    ``buffers`` (default :data:`DEFAULT_BUFFERS`) runs; uncertified entries keep
+    ``certified=False`` with a lower bound and a ``RuntimeWarning`` is issued.
+
+    Args:
+        ws: ``WrenchSet (..., W, 6)``.
+        norm: ``"L1"`` (3.14-3.16), ``"Linf"`` (3.12) or ``"Linf_sum"`` (3.13 literally);
+            see :func:`epsilon_kernel`.
+        gauge_vertices: optional ``(K, 6)`` Q-set vertices: return the inside
+            Q-distance |d⁻_Q| (3.17) instead of epsilon.
+        chunk_size: problems per vmapped call (default 1024 on CPU, 32768 on GPU).
+        buffers: kernel buffers (eager: first pass; default small, then retried).
+
+    Returns:
+        :class:`EpsilonResult` of batch shape ``ws.batch_shape``.
+
+    Raises:
+        InputError: wrong types, shapes, names, NaN/inf.
+        NotCertifiedError: (eager) a problem could not be certified.
+
+    >>> import numpy as np
+    >>> from mrjax import quality as mq
+    >>> p = np.array([[1., 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0]])
+    >>> cs = mq.ContactSet.create(p, -p, 0.5)
+    >>> r = mq.epsilon_info(mq.primitive_wrenches(cs))
+    >>> bool(r.force_closure), bool(r.certified)
+    (True, True)
+    """
+    gv = _check(ws, norm, gauge_vertices)
+    bshape = ws.batch_shape
+    W = ws.w.shape[-2]
+    w = ws.w.reshape((-1, W, 6))
+    mask = ws.mask.reshape((-1, W))
+    cidx = jnp.asarray(ws.contact_index, jnp.int32)
+    kw = dict(n_contacts=ws.n_contacts, norm=norm)
+    traced = not all(is_concrete(a) for a in (ws.w, ws.mask, ws.contact_index) + (() if gv is None else (gv,)))
+    if traced:
+        buf = buffers or DEFAULT_BUFFERS
+        r = jax.vmap(lambda a, b: epsilon_kernel(a, b, cidx, gv, buffers=buf, **kw))(w, mask)
+        jax.debug.callback(_warn_uncertified, jnp.all(r.certified))
+    else:
+        chunk = int(chunk_size or _default_chunk())
+        if chunk < 1:
+            raise InputError(f"chunk_size: expected a positive int, got {chunk_size!r}")
+        first = buffers or FAST_BUFFERS
+        r = _run_chunks(w, mask, cidx, gv, buffers=first, chunk=chunk, **kw)
+        for buf in RETRY_BUFFERS:
+            bad = np.flatnonzero(~np.asarray(r.certified))
+            if bad.size == 0:
+                break
+            if buf.fmax <= first.fmax and buf.hmax <= first.hmax:
+                continue
+            rr = _run_chunks(w[bad], mask[bad], cidx, gv, buffers=buf, chunk=chunk, **kw)
+            r = jax.tree.map(lambda a, b: a.at[bad].set(b), r, rr)
+        bad = np.flatnonzero(~np.asarray(r.certified))
+        if bad.size:
+            raise NotCertifiedError(
+                f"epsilon: {bad.size} wrench set(s) (flat indices {bad[:8].tolist()}...) overflowed the largest "
+                f"buffers {RETRY_BUFFERS[-1]}; no exact value could be certified"
+            )
+    return jax.tree.map(lambda a: a.reshape(bshape + a.shape[1:]), r)
+
+
+def epsilon(ws: WrenchSet, *, norm: str = "L1", **kwargs) -> jax.Array:
+    """Exact epsilon metric (3.16; Cε (3.22) for a multi-robot wrench set).
+
+    The radius of the largest origin-centred ball in the grasp wrench space:
+    the distance from the origin to the nearest facet of ``CH(w)`` (L1, 3.15)
+    or of the Minkowski hull (L-infinity, 3.13); 0 where not force closure.
+    Agrees with qhull-based GraspIt! to ~1e-15 in float64. Differentiable
+    (see :func:`epsilon_kernel`). Keyword arguments go to :func:`epsilon_info`.
+
+    Args:
+        ws: ``WrenchSet (..., W, 6)``.
+        norm: ``"L1"`` or ``"Linf"``.
+
+    Returns:
+        ``(...)`` epsilon.
+
+    >>> import numpy as np
+    >>> from mrjax import quality as mq
+    >>> p = np.array([[1., 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0]])
+    >>> e = mq.epsilon(mq.primitive_wrenches(mq.ContactSet.create(p, -p, 0.5)))
+    >>> bool(e > 0)
+    True
+    """
+    return epsilon_info(ws, norm=norm, **kwargs).value
+
+
+def force_closure(ws: WrenchSet, *, norm: str = "L1", **kwargs) -> jax.Array:
+    """Force closure: the origin is interior to the grasp wrench space (Ch. 3.2.3, 3.21).
+
+    Args:
+        ws: ``WrenchSet (..., W, 6)``.
+        norm: ``"L1"`` (union hull) or ``"Linf"`` (Minkowski hull).
+
+    Returns:
+        ``(...)`` bool.
+
+    >>> import numpy as np
+    >>> from mrjax import quality as mq
+    >>> p = np.array([[1., 0, 0], [-1, 0, 0]])
+    >>> bool(mq.force_closure(mq.primitive_wrenches(mq.ContactSet.create(p, -p, 0.0))))
+    False
+    """
+    return epsilon_info(ws, norm=norm, **kwargs).force_closure

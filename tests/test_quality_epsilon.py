@@ -1,0 +1,309 @@
+"""Exact epsilon (3.12-3.16, 3.22) and force closure against qhull (scipy.spatial.ConvexHull).
+
+Sweep design (CI budget): 20,000 random wrench sets, 2-3 robots with 1-4
+contacts each (at most 12 contacts), 4 friction-cone edges per contact (at
+most 48 wrenches, padded with masks), mu in [0.1, 1.5], plus degenerate
+families (coplanar contacts, one contact, mu = 0, some mu = 0, coincident
+contacts). The 8-edge, 6-contact case of the benchmark is covered by a
+smaller sweep. qhull's offsets carry ~1e-16 rounding noise, so a reference
+epsilon below 1e-12 (origin on the boundary) counts as "not force closure".
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import jax
+import jax.numpy as jnp
+
+from mrjax import quality as mq
+from mrjax._errors import InputError, NotCertifiedError
+from mrjax.quality import _epsilon as eps_mod
+from _ref_qhull import minkowski_points, np_wrenches, qhull_epsilon, random_grasp
+
+FC_REF_TOL = 1e-12
+
+
+def _gen(rng, n, cmax=12):
+    P = np.zeros((n, cmax, 3))
+    N = np.zeros((n, cmax, 3))
+    N[..., 2] = 1
+    MU = np.zeros((n, cmax))
+    MK = np.zeros((n, cmax), bool)
+    kinds = []
+    for b in range(n):
+        r = rng.random()
+        nr = rng.integers(2, 4)
+        C = int(min(rng.integers(1, 5, size=nr).sum(), cmax))
+        p, nn, mu = random_grasp(rng, C)
+        kind = "random"
+        if r < 0.05:
+            p[:, 2] = 0.0
+            nn[:, 2] = 0.0
+            nn /= np.linalg.norm(nn, axis=1, keepdims=True)
+            kind = "coplanar"
+        elif r < 0.08:
+            p, nn, mu, C, kind = p[:1], nn[:1], mu[:1], 1, "one contact"
+        elif r < 0.12:
+            mu[:] = 0.0
+            kind = "mu=0"
+        elif r < 0.16 and C >= 2:
+            p[1] = p[0]
+            kind = "coincident"
+        elif r < 0.20:
+            mu[rng.random(C) < 0.5] = 0.0
+            kind = "some mu=0"
+        P[b, :C], N[b, :C], MU[b, :C], MK[b, :C] = p, nn, mu, True
+        kinds.append(kind)
+    return P, N, MU, MK, kinds
+
+
+@pytest.fixture(scope="module")
+def sweep():
+    rng = np.random.default_rng(20261214)
+    P, N, MU, MK, kinds = _gen(rng, 20_000)
+    ws = mq.primitive_wrenches(mq.ContactSet.create(P, N, MU, MK), n_edges=4)
+    info = mq.epsilon_info(ws, chunk_size=4096)
+    W, M = np.asarray(ws.w), np.asarray(ws.mask)
+    ref = np.array([qhull_epsilon(W[b][M[b]]) for b in range(len(W))])
+    return dict(info=info, ref=ref[:, 0], jog=ref[:, 1].astype(bool), kinds=np.array(kinds))
+
+
+def test_l1_epsilon_matches_qhull_on_20k_sets(sweep):
+    v = np.asarray(sweep["info"].value)
+    ref, jog = sweep["ref"], sweep["jog"]
+    tol = np.where(jog, 1e-7, 1e-9)
+    err = np.abs(v - ref)
+    worst = np.argsort(-(err - tol))[:3]
+    assert np.all(err <= tol), (err[worst], sweep["kinds"][worst])
+    assert len(v) >= 20_000
+    # the sweep really covers force-closure and degenerate cases
+    assert 0.3 < np.mean(ref > FC_REF_TOL) < 0.95
+    for kind in ("coplanar", "one contact", "mu=0", "coincident", "some mu=0"):
+        assert np.sum(sweep["kinds"] == kind) > 100
+
+
+def test_force_closure_verdict_never_differs(sweep):
+    fc = np.asarray(sweep["info"].force_closure)
+    assert np.array_equal(fc, sweep["ref"] > FC_REF_TOL)
+    assert np.all(np.asarray(sweep["info"].certified))
+    assert np.all(np.asarray(sweep["info"].value)[~fc] == 0.0)
+
+
+def _grasps(rng, n, C):
+    P, N, MU = zip(*[random_grasp(rng, C) for _ in range(n)])
+    return np.array(P), np.array(N), np.array(MU)
+
+
+def test_l1_benchmark_shape_8_edges_6_contacts():
+    rng = np.random.default_rng(7)
+    P, N, MU = _grasps(rng, 150, 6)
+    ws = mq.primitive_wrenches(mq.ContactSet.create(P, N, MU), n_edges=8)
+    info = mq.epsilon_info(ws)
+    W = np.asarray(ws.w)
+    ref = np.array([qhull_epsilon(w)[0] for w in W])
+    np.testing.assert_allclose(np.asarray(info.value), ref, atol=1e-9, rtol=0)
+    assert np.array_equal(np.asarray(info.force_closure), ref > FC_REF_TOL)
+    assert np.mean(ref > 0) > 0.8
+
+
+def _padded_grasps(rng, n, cmax, cmin=2):
+    P = np.zeros((n, cmax, 3))
+    N = np.tile([0.0, 0.0, 1.0], (n, cmax, 1))
+    MU = np.zeros((n, cmax))
+    MK = np.zeros((n, cmax), bool)
+    for b in range(n):
+        C = int(rng.integers(cmin, cmax + 1))
+        P[b, :C], N[b, :C], MU[b, :C] = random_grasp(rng, C)
+        MK[b, :C] = True
+    return mq.ContactSet.create(P, N, MU, MK)
+
+
+@pytest.mark.parametrize("norm", ["Linf", "Linf_sum"])
+def test_linf_epsilon_matches_qhull_on_minkowski_sum(norm):
+    """(3.12): Minkowski sum of CH({0, w_j1..w_jm}); "Linf_sum": (3.13) literally, without the zero force."""
+    rng = np.random.default_rng(3)
+    cmax = 3 if norm == "Linf" else 4
+    cs = _padded_grasps(rng, 120, cmax)
+    ws = mq.primitive_wrenches(cs, n_edges=4)
+    v = np.asarray(mq.epsilon(ws, norm=norm))
+    W = np.asarray(ws.w).reshape(len(v), cmax, 4, 6)
+    K = np.asarray(cs.mask)
+    zero = np.zeros((1, 6))
+    groups = [[np.concatenate([g, zero]) if norm == "Linf" else g for g, k in zip(w, m) if k] for w, m in zip(W, K)]
+    r = np.array([qhull_epsilon(minkowski_points(g))[0] for g in groups])
+    np.testing.assert_allclose(v, r, atol=1e-9, rtol=0)
+    assert np.array_equal(v > 0, r > FC_REF_TOL)
+    assert np.mean(r > 0) > (0.3 if norm == "Linf" else 0.01)
+
+
+def test_gauge_distance_matches_qhull_facets():
+    """Inside Q-distance |d⁻_Q| (3.17) with Q the cross-polytope: min_f d_f / max_k n_f . u_k."""
+    rng = np.random.default_rng(5)
+    ws = mq.primitive_wrenches(_padded_grasps(rng, 60, 4, cmin=4), n_edges=4)
+    Q = np.concatenate([np.eye(6), -np.eye(6)]) * np.array([1.0, 2.0, 0.5, 1.0, 1.5, 0.8])
+    got = np.asarray(mq.epsilon_info(ws, gauge_vertices=Q).value)
+    from scipy.spatial import ConvexHull
+
+    for w, g in zip(np.asarray(ws.w), got):
+        e, _ = qhull_epsilon(w)
+        if e <= FC_REF_TOL:
+            assert g == 0.0
+            continue
+        eq = ConvexHull(w).equations
+        ref = np.min(-eq[:, -1] / np.max(eq[:, :6] @ Q.T, axis=1))
+        assert abs(g - ref) < 1e-9
+
+
+def test_float32_agrees_loosely():
+    rng = np.random.default_rng(6)
+    P, N, MU = _grasps(rng, 100, 4)
+    cs = mq.ContactSet.create(P.astype(np.float32), N.astype(np.float32), MU.astype(np.float32))
+    ws = mq.primitive_wrenches(cs, n_edges=4)
+    assert ws.w.dtype == jnp.float32
+    info = mq.epsilon_info(ws)
+    assert info.value.dtype == jnp.float32
+    ref = np.array([qhull_epsilon(w)[0] for w in np.asarray(ws.w, np.float64)])
+    v = np.asarray(info.value, np.float64)
+    np.testing.assert_allclose(v, ref, atol=1e-4, rtol=0)
+    clear = np.abs(ref) > 1e-3
+    assert np.array_equal((v > 0)[clear], (ref > 0)[clear])
+
+
+def test_degenerate_inputs_zero_not_nan_and_finite_gradients():
+    """mu = 0 antipodal pair, one contact, all masked, coincident contacts at the centre: 0, not FC, finite grads."""
+    P = np.zeros((4, 4, 3))
+    N = np.tile([0.0, 0.0, 1.0], (4, 4, 1))
+    MU = np.full((4, 4), 0.5)
+    MK = np.zeros((4, 4), bool)
+    P[0, :2], N[0, :2], MU[0], MK[0, :2] = [[1, 0, 0], [-1, 0, 0]], [[-1, 0, 0], [1, 0, 0]], 0.0, True
+    P[1, 0], N[1, 0], MK[1, 0] = [0, 0, 1], [0, 0, -1], True
+    P[2] = 1.0
+    N[3], MK[3] = [[0, 0, 1], [0, 0, -1], [1, 0, 0], [-1, 0, 0]], True
+    cs = mq.ContactSet.create(P, N, MU, MK)
+    for norm in ("L1", "Linf"):
+        info = mq.epsilon_info(mq.primitive_wrenches(cs, n_edges=4), norm=norm)
+        assert np.all(np.asarray(info.value) == 0.0)
+        assert not np.any(np.asarray(info.force_closure)) and np.all(np.asarray(info.certified))
+
+        @jax.jit
+        def g(pts, nrm, mu):
+            def f(pts, nrm, mu):
+                c2 = mq.ContactSet(points=pts, normals=nrm, mu=mu, mask=cs.mask)
+                return jnp.sum(mq.epsilon(mq.primitive_wrenches(c2, n_edges=4), norm=norm))
+            return jax.grad(f, argnums=(0, 1, 2))(pts, nrm, mu)
+
+        for gi in g(cs.points, cs.normals, cs.mu):
+            assert np.all(np.isfinite(np.asarray(gi))) and np.all(np.asarray(gi) == 0.0)
+
+
+@pytest.mark.parametrize("norm", ["L1", "Linf"])
+def test_gradients_match_central_differences(norm):
+    """d epsilon / d (points, normals, mu) through the active facet vs central differences (float64)."""
+    rng = np.random.default_rng(11 if norm == "L1" else 12)
+    C = 3 if norm == "Linf" else 5
+    mask = jnp.ones((C,), bool)
+
+    def f(pts, nrm, m):
+        cs = mq.ContactSet(points=pts, normals=nrm, mu=m, mask=jnp.broadcast_to(mask, m.shape))
+        return mq.epsilon(mq.primitive_wrenches(cs, n_edges=4), norm=norm)
+
+    grad = jax.jit(jax.grad(f, argnums=(0, 1, 2)))
+    h = 1e-6
+    checked = 0
+    while checked < 3:
+        args = [np.asarray(a) for a in random_grasp(rng, C, mu_range=(0.3, 1.0))]
+        if float(f(*map(jnp.asarray, args))) < 1e-3:
+            continue
+        grads = grad(*map(jnp.asarray, args))
+        want = []
+        batch = [[], [], []]
+        for k in range(3):
+            flat = args[k].reshape(-1)
+            for i in rng.choice(flat.size, size=min(4, flat.size), replace=False):
+                for sgn in (1.0, -1.0):
+                    pert = [a.copy() for a in args]
+                    pert[k] = (flat + sgn * h * (np.arange(flat.size) == i)).reshape(args[k].shape)
+                    for j in range(3):
+                        batch[j].append(pert[j])
+                want.append(float(np.asarray(grads[k]).reshape(-1)[i]))
+        vals = np.asarray(f(*[jnp.asarray(np.stack(b)) for b in batch])).reshape(-1, 2)
+        fd = (vals[:, 0] - vals[:, 1]) / (2 * h)
+        np.testing.assert_allclose(np.array(want), fd, rtol=1e-5, atol=1e-7)
+        checked += 1
+
+
+def test_traces_once_per_shape_and_batch_shapes():
+    rng = np.random.default_rng(8)
+    for shape in [(), (1,), (3, 1, 2)]:
+        n = int(np.prod(shape, dtype=int))
+        P, N, MU = _grasps(rng, max(n, 1), 4)
+        cs = mq.ContactSet.create(P.reshape(shape + (4, 3)), N.reshape(shape + (4, 3)), MU.reshape(shape + (4,)))
+        ws = mq.primitive_wrenches(cs, n_edges=4)
+        v = mq.epsilon(ws)
+        assert v.shape == shape
+        ref = [qhull_epsilon(w)[0] for w in np.asarray(ws.w).reshape(-1, 16, 6)]
+        np.testing.assert_allclose(np.asarray(v).reshape(-1), ref, atol=1e-9)
+        assert mq.force_closure(ws).shape == shape
+    P, N, MU = _grasps(rng, 8, 4)
+    ws = mq.primitive_wrenches(mq.ContactSet.create(P, N, MU), n_edges=4)
+    mq.epsilon(ws)
+    before = eps_mod.TRACE_COUNT["epsilon_kernel"]
+    P2, N2, MU2 = _grasps(rng, 8, 4)
+    mq.epsilon(mq.primitive_wrenches(mq.ContactSet.create(P2, N2, MU2), n_edges=4))
+    assert eps_mod.TRACE_COUNT["epsilon_kernel"] == before
+
+
+def test_jit_path_matches_eager_and_flags_overflow():
+    rng = np.random.default_rng(9)
+    P, N, MU = _grasps(rng, 6, 4)
+    ws = mq.primitive_wrenches(mq.ContactSet.create(P, N, MU), n_edges=4)
+    eager = np.asarray(mq.epsilon(ws))
+    jitted = jax.jit(lambda w: mq.epsilon(mq.WrenchSet(w=w, mask=ws.mask, contact_index=ws.contact_index,
+                                                        torque_scale=ws.torque_scale, n_contacts=ws.n_contacts)))
+    np.testing.assert_allclose(np.asarray(jitted(ws.w)), eager, atol=1e-12)
+    # tiny buffers: eager retries with larger ones and stays exact ...
+    tiny = mq.Buffers(vmax=64, fmax=24, vismax=8, hmax=16)
+    np.testing.assert_allclose(np.asarray(mq.epsilon(ws, buffers=tiny)), eager, atol=1e-12)
+    # ... under jit the overflow is flagged, with a warning, never silently exact-looking
+    f = jax.jit(lambda w: mq.epsilon_info(mq.WrenchSet(w=w, mask=ws.mask, contact_index=ws.contact_index,
+                                                       torque_scale=ws.torque_scale, n_contacts=ws.n_contacts),
+                                          buffers=tiny))
+    with pytest.warns(RuntimeWarning, match="overflowed"):
+        r = f(ws.w)
+        jax.block_until_ready(r.value)
+    assert not np.all(np.asarray(r.certified))
+    assert np.all(np.asarray(r.value)[~np.asarray(r.certified)] <= eager[~np.asarray(r.certified)] + 1e-12)
+
+
+def test_not_certified_raises(monkeypatch):
+    rng = np.random.default_rng(10)
+    P, N, MU = _grasps(rng, 4, 4)
+    ws = mq.primitive_wrenches(mq.ContactSet.create(P, N, MU), n_edges=4)
+    tiny = mq.Buffers(vmax=64, fmax=24, vismax=8, hmax=16)
+    monkeypatch.setattr(eps_mod, "RETRY_BUFFERS", (tiny,))
+    with pytest.raises(NotCertifiedError):
+        mq.epsilon(ws, buffers=tiny)
+
+
+def test_bad_inputs():
+    cs = mq.ContactSet.create([[1.0, 0, 0], [-1, 0, 0]], [[-1.0, 0, 0], [1, 0, 0]], 0.5)
+    ws = mq.primitive_wrenches(cs, n_edges=4)
+    with pytest.raises(InputError, match="norm"):
+        mq.epsilon(ws, norm="L2")
+    with pytest.raises(InputError, match="WrenchSet"):
+        mq.epsilon(np.zeros((8, 6)))
+    bad = mq.WrenchSet(w=ws.w.at[0, 0].set(jnp.nan), mask=ws.mask, contact_index=ws.contact_index,
+                       torque_scale=ws.torque_scale, n_contacts=ws.n_contacts)
+    with pytest.raises(InputError, match="finite"):
+        mq.epsilon(bad)
+    with pytest.raises(InputError, match="gauge_vertices"):
+        mq.epsilon_info(ws, gauge_vertices=np.zeros((3, 5)))
+
+
+def test_numpy_reference_wrenches_agree():
+    """The reference wrench builder used with qhull is the library's (3.8) to rounding."""
+    rng = np.random.default_rng(13)
+    p, nn, mu = random_grasp(rng, 4)
+    ws = mq.primitive_wrenches(mq.ContactSet.create(p, nn, mu), n_edges=8, torque_scale=0.7)
+    np.testing.assert_allclose(np.asarray(ws.w), np_wrenches(p, nn, mu, 8, 0.7), atol=1e-14)

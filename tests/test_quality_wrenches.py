@@ -1,0 +1,164 @@
+"""Contact models and primitive wrenches (3.1)-(3.8), (3.20): hand-computed cases and invariants."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import jax
+import jax.numpy as jnp
+
+from mrjax import quality as mq
+from mrjax._errors import InputError
+
+
+def test_frictionless_wrench_by_hand():
+    # contact at p = (1, 0, 0) pushing along +z: torque p x n = (0, -1, 0); lambda = 2
+    cs = mq.ContactSet.create([[1.0, 0, 0]], [[0.0, 0, 1]], 0.3)
+    ws = mq.primitive_wrenches(cs, contact_model="frictionless", torque_scale=2.0)
+    np.testing.assert_allclose(np.asarray(ws.w), [[0, 0, 1, 0, -0.5, 0]], atol=1e-15)
+    assert ws.n_contacts == 1 and ws.contact_index.tolist() == [0]
+
+
+def test_hard_finger_edges_by_hand():
+    # n = (0, 0, 1): Frisvad's basis is o = (1, 0, 0), t = (0, 1, 0)
+    cs = mq.ContactSet.create([[0.0, 2.0, 0.0]], [[0.0, 0, 1]], 0.5)
+    ws = mq.primitive_wrenches(cs, n_edges=4)
+    f = np.array([[0.5, 0, 1], [0, 0.5, 1], [-0.5, 0, 1], [0, -0.5, 1]])
+    tau = np.cross([0.0, 2.0, 0.0], f) / 2.0  # lambda = max ||p|| = 2 (3.20)
+    np.testing.assert_allclose(np.asarray(ws.w), np.concatenate([f, tau], 1), atol=1e-15)
+    assert float(ws.torque_scale) == 2.0
+
+
+def test_cone_edges_normal_component_one_and_tangential_mu():
+    rng = np.random.default_rng(0)
+    n = rng.normal(size=(50, 3))
+    n /= np.linalg.norm(n, axis=1, keepdims=True)
+    n[0] = [0, 0, -1]  # the singular point of the basis
+    n[1] = [0, 1e-9, -1]
+    n[1] /= np.linalg.norm(n[1])
+    mu = rng.uniform(0, 1.5, size=50)
+    v = np.asarray(mq.friction_cone_edges(jnp.asarray(n), jnp.asarray(mu), n_edges=8))
+    fn = np.einsum("ckj,cj->ck", v, n)
+    np.testing.assert_allclose(fn, 1.0, atol=1e-12)
+    tang = v - fn[..., None] * n[:, None, :]
+    np.testing.assert_allclose(np.linalg.norm(tang, axis=-1), np.repeat(mu[:, None], 8, 1), atol=1e-12)
+    vu = np.asarray(mq.friction_cone_edges(jnp.asarray(n), jnp.asarray(mu), n_edges=8, edge_norm="unit"))
+    np.testing.assert_allclose(np.linalg.norm(vu, axis=-1), 1.0, atol=1e-12)
+
+
+def test_tangent_basis_orthonormal_right_handed_smooth():
+    rng = np.random.default_rng(1)
+    n = rng.normal(size=(200, 3))
+    n /= np.linalg.norm(n, axis=1, keepdims=True)
+    o, t = (np.asarray(a) for a in mq.tangent_basis(jnp.asarray(n)))
+    np.testing.assert_allclose(np.einsum("ij,ij->i", o, n), 0, atol=1e-12)
+    np.testing.assert_allclose(np.einsum("ij,ij->i", t, n), 0, atol=1e-12)
+    np.testing.assert_allclose(np.einsum("ij,ij->i", o, t), 0, atol=1e-12)
+    np.testing.assert_allclose(np.cross(o, t), n, atol=1e-12)
+    # smooth (Lipschitz) away from n = -z: a tiny move of n moves the basis by a comparable amount
+    d = rng.normal(size=(200, 3)) * 1e-7
+    n2 = n + d
+    n2 /= np.linalg.norm(n2, axis=1, keepdims=True)
+    o2, _ = (np.asarray(a) for a in mq.tangent_basis(jnp.asarray(n2)))
+    far = n[:, 2] > -0.9
+    assert np.max(np.linalg.norm(o2 - o, axis=1)[far]) < 1e-5
+    # singular point: finite values and gradients
+    jac = jax.jacfwd(lambda x: mq.tangent_basis(x)[0])(jnp.asarray([0.0, 0.0, -1.0]))
+    assert np.all(np.isfinite(np.asarray(jac)))
+
+
+def test_mask_propagation_and_contact_index():
+    P = np.array([[[1.0, 0, 0], [0, 1, 0], [9, 9, 9]]])
+    N = np.array([[[-1.0, 0, 0], [0, -1, 0], [0, 0, 1]]])
+    cs = mq.ContactSet.create(P, N, 0.4, np.array([[True, True, False]]))
+    ws = mq.primitive_wrenches(cs, n_edges=5)
+    assert ws.w.shape == (1, 15, 6)
+    assert np.asarray(ws.mask).tolist() == [[True] * 10 + [False] * 5]
+    assert np.asarray(ws.contact_index).tolist() == sum([[j] * 5 for j in range(3)], [])
+    # (3.20): the masked far contact does not set lambda
+    assert float(ws.torque_scale[0]) == pytest.approx(1.0)
+
+
+def test_torque_scale_rule_and_explicit():
+    rng = np.random.default_rng(2)
+    P = rng.normal(size=(3, 4, 3))
+    N = np.tile([0.0, 0, 1], (3, 4, 1))
+    cs = mq.ContactSet.create(P, N, 0.5)
+    ws = mq.primitive_wrenches(cs, n_edges=4)
+    np.testing.assert_allclose(np.asarray(ws.torque_scale), np.linalg.norm(P, axis=-1).max(-1), rtol=1e-14)
+    ws2 = mq.primitive_wrenches(cs, n_edges=4, torque_scale=np.array([1.0, 2.0, 3.0]))
+    np.testing.assert_allclose(np.asarray(ws2.torque_scale), [1, 2, 3])
+    np.testing.assert_allclose(np.asarray(ws2.w[1, :, 3:]) * 2.0, np.asarray(ws.w[1, :, 3:]) * float(ws.torque_scale[1]),
+                               atol=1e-13)
+    verts = rng.normal(size=(100, 3))
+    lam = mq.max_radius_torque_scale(jnp.asarray(verts))
+    assert float(lam) == pytest.approx(np.linalg.norm(verts, axis=1).max())
+
+
+def test_soft_finger_torsion_wrenches():
+    cs = mq.ContactSet.create([[0.0, 0, 1]], [[0.0, 0, -1]], 0.5, mu_t=0.02)
+    ws = mq.primitive_wrenches(cs, n_edges=4, contact_model="soft", torque_scale=1.0)
+    assert ws.w.shape == (6, 6)
+    w = np.asarray(ws.w)
+    # last two: unit normal force with torsion +- mu_t about n (p x n = 0 here)
+    np.testing.assert_allclose(w[4], [0, 0, -1, 0, 0, -0.02], atol=1e-15)
+    np.testing.assert_allclose(w[5], [0, 0, -1, 0, 0, 0.02], atol=1e-15)
+    with pytest.raises(InputError, match="mu_t"):
+        mq.primitive_wrenches(mq.ContactSet.create([[0.0, 0, 1]], [[0.0, 0, -1]], 0.5), contact_model="soft")
+
+
+def test_concat_wrenches_pairs_and_contact_index():
+    cs1 = mq.ContactSet.create(np.ones((2, 3, 3)), np.tile([0.0, 0, 1], (2, 3, 1)), 0.5)
+    cs2 = mq.ContactSet.create(np.ones((4, 2, 3)), np.tile([0.0, 1, 0], (4, 2, 1)), 1.0)
+    ws1 = mq.primitive_wrenches(cs1, n_edges=4, torque_scale=2.0)
+    ws2 = mq.primitive_wrenches(cs2, n_edges=4, torque_scale=2.0)
+    a = ws1
+    pair = mq.concat_wrenches([
+        mq.WrenchSet(w=a.w[:, None], mask=a.mask[:, None], contact_index=a.contact_index,
+                     torque_scale=a.torque_scale[:, None], n_contacts=a.n_contacts),
+        mq.WrenchSet(w=ws2.w[None], mask=ws2.mask[None], contact_index=ws2.contact_index,
+                     torque_scale=ws2.torque_scale[None], n_contacts=ws2.n_contacts),
+    ])
+    assert pair.w.shape == (2, 4, 20, 6) and pair.n_contacts == 5
+    assert np.asarray(pair.contact_index).tolist() == sum([[j] * 4 for j in range(5)], [])
+    np.testing.assert_array_equal(np.asarray(pair.w[1, 3, 12:]), np.asarray(ws2.w[3]))
+    ws3 = mq.primitive_wrenches(cs2, n_edges=4, torque_scale=3.0)
+    with pytest.raises(InputError, match="torque scale"):
+        mq.concat_wrenches([ws3, ws2])
+    with pytest.raises(InputError):
+        mq.concat_wrenches([])
+
+
+def test_bad_inputs():
+    cs = mq.ContactSet.create([[1.0, 0, 0]], [[-1.0, 0, 0]], 0.5)
+    with pytest.raises(InputError, match="contact_model"):
+        mq.primitive_wrenches(cs, contact_model="sticky")
+    with pytest.raises(InputError, match="edge_norm"):
+        mq.primitive_wrenches(cs, edge_norm="l2")
+    with pytest.raises(InputError, match="n_edges"):
+        mq.primitive_wrenches(cs, n_edges=2)
+    with pytest.raises(InputError, match="torque_scale"):
+        mq.primitive_wrenches(cs, torque_scale=-1.0)
+    with pytest.raises(InputError, match="torque_scale"):
+        mq.primitive_wrenches(cs, torque_scale="graspit")
+    with pytest.raises(InputError, match="ContactSet"):
+        mq.primitive_wrenches(np.zeros((1, 3)))
+    with pytest.raises(InputError, match="finite"):
+        mq.ContactSet.create([[np.nan, 0, 0]], [[-1.0, 0, 0]], 0.5)
+    with pytest.raises(InputError, match="mu"):
+        mq.ContactSet.create([[1.0, 0, 0]], [[-1.0, 0, 0]], -0.1)
+    with pytest.raises(InputError, match="normals"):
+        mq.ContactSet.create([[1.0, 0, 0]], [[0.0, 0, 0]], 0.5)
+    with pytest.raises(InputError, match="points"):
+        mq.ContactSet.create([[1.0, 0]], [[0.0, 0]], 0.5)
+
+
+@pytest.mark.parametrize("shape", [(), (1,), (3, 1, 2)])
+def test_batch_shapes_and_dtype(shape):
+    rng = np.random.default_rng(3)
+    P = rng.normal(size=shape + (3, 3)).astype(np.float32)
+    N = rng.normal(size=shape + (3, 3)).astype(np.float32)
+    cs = mq.ContactSet.create(P, N, 0.5)
+    ws = mq.primitive_wrenches(cs, n_edges=6)
+    assert ws.w.shape == shape + (18, 6) and ws.w.dtype == jnp.float32
+    assert ws.mask.shape == shape + (18,) and ws.torque_scale.shape == shape
