@@ -29,7 +29,7 @@
   <option timestep="0.002"/>
   <default>
     <default class="hand">
-      <geom contype="1" conaffinity="0" friction="0.4 0.005 0.0001" margin="0.01" rgba="0.75 0.75 0.78 1"/>
+      <geom contype="1" conaffinity="0" friction="0.4 0.005 0.0001" margin="0" rgba="0.75 0.75 0.78 1"/>
       <joint type="hinge" damping="0.1" armature="0.001" limited="true"/>
     </default>
   </default>

@@ -243,10 +243,16 @@ def _close_one(xp, loop, collide, sc: Scene, cfg: CloseConfig, hand_arrays, pose
 
     def body(i, st):
         s_app, k_app, s_a, k_a, s_b, k_b, start_ok, dpen, rec = st
-        ph1, ph2, ph3 = (i >= b0) & (i < b1), (i >= b1) & (i < b2), (i >= b2) & (i < b3)
+        # a search is done after n_refine halvings (bracket = step / 2**n_refine)
+        in_a, in_b = (i >= b1) & (i < b2), (i >= b2) & (i < b3)
+        ph1 = (i >= b0) & (i < b1) & (k_app < cfg.n_refine)
+        ph2 = in_a & (k_a < cfg.n_refine)  # (F,)
+        ph3 = in_b & (k_b < cfg.n_refine)  # (F,)
         t_app, t_a, t_b, q_a = trials(s_app, k_app, s_a, k_a, s_b, k_b, dpen)
+        t_a = xp.where(ph2, t_a, s_a)
+        t_b = xp.where(ph3, t_b, s_b)
         p = p_palm_obj0 - xp.where(ph1, t_app, s_app) * a_palm
-        q = xp.where(ph2, q_stage_a(t_a), xp.where(ph3, q_stage_b(q_a, t_b), q_stage_b(q_a, s_b)))
+        q = xp.where(in_a, q_stage_a(t_a), xp.where(in_b, q_stage_b(q_a, t_b), q_stage_b(q_a, s_b)))
         c = collide(p, quat_palm_obj, q)
         d_all = xp.min(xp.where(c[4], c[0], _BIG), initial=_BIG)
         d_prox = min_links(c, moves_prox)
@@ -455,6 +461,8 @@ def _mjx_kernel(sc: Scene, cfg: CloseConfig, dtype):
 def _check(hand, hyps) -> None:
     if not isinstance(hyps, Hypotheses):
         raise InputError(f"hyps: expected mrjax.planning.Hypotheses, got {type(hyps).__name__}")
+    if hyps.embodiment != hand.name:
+        raise InputError(f"hyps.embodiment: expected {hand.name!r} (the hand given), got {hyps.embodiment!r}")
     G = hyps.poses.shape[0]
     if hyps.poses.shape != (G, 7):
         raise InputError(f"hyps.poses: expected shape (G, 7), got {tuple(hyps.poses.shape)}")
@@ -462,8 +470,6 @@ def _check(hand, hyps) -> None:
         raise InputError(f"hyps.preshape: expected shape ({G}, {hand.n_preshape}) for hand {hand.name!r}, got {tuple(hyps.preshape.shape)}")
     if hyps.approach.shape != (G, 3):
         raise InputError(f"hyps.approach: expected shape ({G}, 3), got {tuple(hyps.approach.shape)}")
-    if hyps.embodiment != hand.name:
-        raise InputError(f"hyps.embodiment: expected {hand.name!r} (the hand given), got {hyps.embodiment!r}")
     for name, a in (("hyps.poses", hyps.poses), ("hyps.approach", hyps.approach), ("hyps.preshape", hyps.preshape)):
         if not np.all(np.isfinite(np.asarray(a))):
             raise InputError(f"{name}: expected finite values")
