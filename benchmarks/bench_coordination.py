@@ -89,7 +89,7 @@ def run(quick: bool) -> dict:
 
     t2 = _random_tables(rng, (395, 395), dtype)
     err2 = jnp.zeros((2, 2, 6), dtype)
-    n_terms = mco.de_terms(ps, dtype)
+    n_terms = _approaches.AUTO_TERMS  # what plan / plan_all run
 
     def kernel2():
         return jax.block_until_ready(_approaches._kernel_all(t2, jnp.asarray(ps, dtype), err2, 0.05, n_terms=n_terms))

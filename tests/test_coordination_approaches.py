@@ -405,7 +405,8 @@ def test_kernel_traces_once_per_shape():
     mco.plan_all(t1)  # may compile
     before = _approaches.TRACE_COUNT["plan"]
     mco.plan_all(t2, ps=0.3)
-    mco.plan_all(t1, ps=0.7, noise=mco.ObservationNoise(0.01, 0.01), key=jax.random.PRNGKey(0))
+    mco.plan_all(t1, ps=0.1, noise=mco.ObservationNoise(0.01, 0.01), key=jax.random.PRNGKey(0))
+    mco.plan_all(t1, ps=1.0)
     assert _approaches.TRACE_COUNT["plan"] == before
 
 
@@ -441,3 +442,20 @@ def test_bad_inputs_raise():
         mco.plan_all("not tables")
     with pytest.raises(InputError, match="finite"):
         mco.tables_from_arrays([q, q], [pair, pair], pair * np.nan)
+
+
+def test_de_top_k_equals_full_sort():
+    """PS >= 0.4 sums only the best de_terms completions: same decisions as the full sort (4.10)."""
+    t = random_tables(11, (80, 6), p_coll=0.1)
+    assert mco.de_terms(_approaches.PS_FLOOR, np.float64) < 80
+    for ps in (0.2, 0.5, 0.9):
+        c_auto, q_auto, _, _ = (np.asarray(a) for a in _approaches._kernel_all(
+            t, ps, np.zeros((2, 2, 6)), 0.05, n_terms=_approaches.AUTO_TERMS))
+        c_full, q_full, _, _ = kernel_plans(t, ps, np.zeros((2, 2, 6)), 0.05)
+        np.testing.assert_array_equal(c_auto, c_full)
+    # The DE leader score itself agrees to rounding with the unnormalised reference sum.
+    own = np.asarray(t.own[0][0])
+    ref = ref_score("E", np.asarray(t.single[0]), [own], [], 0.5)
+    w_sum = 1 - 0.5 ** own.shape[1]
+    got = np.asarray(_approaches._scores("E", t.single[0], t.own[0], (), 0.5, _approaches.AUTO_TERMS))
+    np.testing.assert_allclose(got * w_sum, ref, rtol=1e-13, atol=1e-15)

@@ -25,9 +25,10 @@ grasps, all own-embodiment tables are robot k's):
   decreasing own quality (the remaining robots take the best executable completion, each
   candidate executable with probability PS). The weights are divided by their sum
   1−(1−PS)^M (M completions, the same for every x), which leaves the argmax unchanged and
-  makes PS = 0 exactly DA and PS = 1 exactly max_c. Only the K best completions are
-  summed (``lax.top_k``), K from :func:`de_terms` so that the neglected tail is below
-  floating-point rounding — a full sort of every row costs 20x more on a CPU.
+  makes PS = 0 exactly DA and PS = 1 exactly max_c. For PS >= 0.4 only the K best
+  completions are summed (``lax.top_k``), K from :func:`de_terms` so that the neglected
+  tail is below floating-point rounding (a full sort of every row costs ~10x more on a
+  CPU); smaller PS take the full sort (``lax.cond``, one compiled kernel for every PS).
 
 Decentralized (D*): ẑ_j = the observer's nearest own hypothesis to its noisy observation
 of robot j's executed palm pose (see ``_observe``).
@@ -49,6 +50,7 @@ Batch convention: the kernel is written for one problem; ``plan_batch`` lifts it
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 from typing import Optional
 
@@ -136,6 +138,12 @@ def de_weights(m: int, ps, dtype):
     return w
 
 
+# plan/plan_all: one compiled kernel for every PS; PS >= PS_FLOOR sums the top
+# de_terms(PS_FLOOR) completions, smaller PS take the full sort (lax.cond).
+PS_FLOOR = 0.4
+AUTO_TERMS = -1
+
+
 def de_terms(ps_min: float, dtype) -> int:
     """Number of sorted completions the DE sum (4.10) needs to floating-point accuracy.
 
@@ -173,11 +181,22 @@ def _scores(kind: str, single, own, prefix, ps, n_terms: int = 0):
         return jnp.mean(rows, axis=1)  # (4.8)
     m = rows.shape[1]
     w = de_weights(m, ps, rows.dtype)
+
+    def full(_):
+        srt = -jnp.sort(-rows, axis=1)  # decreasing: Q(x, w_1) >= Q(x, w_2) >= ...
+        return srt @ w  # (4.10)
+
+    def top(k):
+        return lambda _: jax.lax.top_k(rows, k)[0] @ w[:k]  # (4.10), tail below rounding (de_terms)
+
+    if n_terms == AUTO_TERMS:
+        k = de_terms(PS_FLOOR, rows.dtype)
+        if k >= m:
+            return full(None)
+        return jax.lax.cond(ps >= PS_FLOOR, top(k), full, None)
     if 0 < n_terms < m:
-        top = jax.lax.top_k(rows, n_terms)[0]  # the n_terms best completions, decreasing
-        return top @ w[:n_terms]  # (4.10), tail below rounding (see de_terms)
-    srt = -jnp.sort(-rows, axis=1)  # decreasing: Q(x, w_1) >= Q(x, w_2) >= ...
-    return srt @ w  # (4.10)
+        return top(n_terms)(None)
+    return full(None)
 
 
 # ----------------------------------------------------------------------------- the kernel
@@ -270,11 +289,13 @@ def _check_approaches(approaches) -> tuple:
     return out
 
 
-def _check_tables(tables) -> None:
+def _check_tables(tables) -> CoordinationTables:
+    """Validate and drop the static labels, so one compiled kernel serves every table of a shape."""
     if not isinstance(tables, CoordinationTables):
         raise InputError(
             f"tables: expected CoordinationTables (tables_from_arrays / quality_tables), got {type(tables).__name__}"
         )
+    return dataclasses.replace(tables, names=(), metric="", source="")
 
 
 def _check_ps(ps) -> None:
@@ -324,7 +345,7 @@ def plan(approach: str, tables: CoordinationTables, *, ps: float = 0.5, noise: O
     >>> plan("CZ", t).tolist()
     [1, 2]
     """
-    _check_tables(tables)
+    tables = _check_tables(tables)
     _check_ps(ps)
     names = _check_approaches(approach)
     if len(names) != 1:
@@ -332,7 +353,7 @@ def plan(approach: str, tables: CoordinationTables, *, ps: float = 0.5, noise: O
     err, noise = _errors(tables, noise, key)
     dtype = tables.true.dtype
     choice, *_ = _kernel_some(
-        tables, jnp.asarray(ps, dtype), err, noise.rot_weight, approaches=names, n_terms=de_terms(ps, dtype)
+        tables, jnp.asarray(ps, dtype), err, noise.rot_weight, approaches=names, n_terms=AUTO_TERMS
     )
     return choice[0]
 
@@ -358,12 +379,12 @@ def plan_all(tables: CoordinationTables, *, ps: float = 0.5, noise: Optional[Obs
     >>> p.as_dict()["CZ"]["percent"]
     100.0
     """
-    _check_tables(tables)
+    tables = _check_tables(tables)
     _check_ps(ps)
     err, noise = _errors(tables, noise, key)
     dtype = tables.true.dtype
     choice, q, pct, ok = _kernel_all(
-        tables, jnp.asarray(ps, dtype), err, noise.rot_weight, n_terms=de_terms(ps, dtype)
+        tables, jnp.asarray(ps, dtype), err, noise.rot_weight, n_terms=AUTO_TERMS
     )
     return Plans(choice=choice, quality=q, percent=pct, ok=ok)
 
@@ -387,7 +408,7 @@ def plan_batch(tables: CoordinationTables, ps, obs_error, rot_weight) -> Plans:
     Returns:
         :class:`Plans` with leading axis B.
     """
-    _check_tables(tables)
+    tables = _check_tables(tables)
     _check_ps(ps)
     n_terms = de_terms(float(np.min(np.asarray(ps))), tables.true.dtype)
     choice, q, pct, ok = plan_batch_kernel(tables, ps, obs_error, rot_weight, n_terms=n_terms)

@@ -33,9 +33,9 @@ def stack_tables(tables: Sequence[CoordinationTables]) -> CoordinationTables:
     """Stack same-shape tables along a new leading axis (for batched kernels)."""
     if not tables:
         raise InputError("tables: expected at least one table")
-    # Static fields (names, metric, source) differ between tables; the stack keeps the first's.
-    first = tables[0]
-    tables = [dataclasses.replace(t, names=first.names, metric=first.metric, source=first.source) for t in tables]
+    # Static labels (names, metric, source) differ between tables and would split the
+    # compiled kernel's cache: the stack drops them (sweeps keep labels separately).
+    tables = [dataclasses.replace(t, names=(), metric="", source="") for t in tables]
     shapes = {jax.tree.structure(t) for t in tables}
     if len(shapes) != 1 or len({tuple(t.sizes) for t in tables}) != 1:
         raise InputError("tables: expected tables of one structure and size to stack")
