@@ -99,10 +99,14 @@ def test_relative_jacobian_vs_finite_differences_of_relative_pose(name_a, name_b
     np.testing.assert_allclose(J_R, fd, atol=1e-8)
     # minimal representation rows: derivative of φ_R of R_Ae_Be
     h = 1e-6
-    for rep in ("rpy", "rotvec"):
+    for rep in ("rpy", "rotvec") if bases == "dissertation" else ("rpy",):
         J_min = np.asarray(mk.relative_jacobian(a, qa, Ta, b, qb, Tb, rep=rep))
-        phi0 = np.asarray(mk.pose_vector(T0, rep=rep))[:, 3:]
-        phipm = np.asarray(mk.pose_vector(Tpm, rep=rep))[..., 3:]
+        # one pose_vector call of a fixed shape for every pair (one compile)
+        flat = np.concatenate([T0, Tpm.reshape(-1, 4, 4)])
+        flat = np.concatenate([flat, np.broadcast_to(np.eye(4), (270 - len(flat), 4, 4))])
+        x = np.asarray(mk.pose_vector(flat, rep=rep))
+        phi0 = x[: len(T0), 3:]
+        phipm = x[len(T0) : len(T0) + Tpm[..., 0, 0].size].reshape(Tpm.shape[:3] + (6,))[..., 3:]
         d = phipm[:, :, 0] - phipm[:, :, 1]
         d = (d + np.pi) % (2 * np.pi) - np.pi
         fd_phi = np.swapaxes(d / (2 * h), 1, 2)

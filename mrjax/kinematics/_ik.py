@@ -91,6 +91,7 @@ def _ik_single(arm: Arm, T_target, q0, w, *, max_iters, damping, tol_pos, tol_ro
 @functools.partial(jax.jit, static_argnames=("max_iters", "damping", "tol_pos", "tol_rot", "step_max"))
 def _ik_batched(arm, T_target, q0, w, *, max_iters, damping, tol_pos, tol_rot, step_max):
     _count("ik_dls")
+    T_target, w = T_target.astype(q0.dtype), w.astype(q0.dtype)
     batch = batch_shape({"T_target": (T_target, 2), "q0": (q0, 1), "weights": (w, 1)})
     kernel = functools.partial(
         _ik_single, arm, max_iters=max_iters, damping=damping, tol_pos=tol_pos, tol_rot=tol_rot, step_max=step_max
@@ -140,14 +141,14 @@ def ik_dls(
     """
     q0 = check_q(arm, q0, "q0")
     dt = q0.dtype
-    T_target = as_float_array(T_target, "T_target").astype(dt)
+    T_target = as_float_array(T_target, "T_target")
     if T_target.ndim < 2 or T_target.shape[-2:] != (4, 4):
         raise InputError(f"T_target: expected shape (..., 4, 4), got {tuple(T_target.shape)}")
     check_finite(T_target, "T_target")
     if weights is None:
         w = jnp.ones(6, dtype=dt)
     else:
-        w = as_float_array(weights, "weights").astype(dt)
+        w = as_float_array(weights, "weights")
         if w.ndim < 1 or w.shape[-1] != 6:
             raise InputError(f"weights: expected shape (..., 6), got {tuple(w.shape)}")
         check_finite(w, "weights")

@@ -115,28 +115,33 @@ def relative_single(arm_a: Arm, q_a, T_world_base_a, arm_b: Arm, q_b, T_world_ba
 @functools.partial(jax.jit, static_argnames=("rep",))
 def _relative_batched(arm_a, q_a, T_wa, arm_b, q_b, T_wb, *, rep: str):
     _count("relative")
+    q_a, T_wa, q_b, T_wb = _cast(q_a, T_wa, q_b, T_wb)
     batch = batch_shape({"q_a": (q_a, 1), "q_b": (q_b, 1), "T_world_base_a": (T_wa, 2), "T_world_base_b": (T_wb, 2)})
     kernel = lambda qa, ta, qb, tb: relative_single(arm_a, qa, ta, arm_b, qb, tb, rep=rep)  # noqa: E731
     return vmap_flat(kernel, batch, (q_a, T_wa, q_b, T_wb), (1, 2, 1, 2))
 
 
-def _check_base(T, arm: Arm, name: str, dtype):
+def _cast(q_a, T_wa, q_b, T_wb, *rest):
+    """Inside jit: everything to the common dtype of the configurations."""
+    dt = jnp.result_type(q_a, q_b)
+    return tuple(x.astype(dt) for x in (q_a, T_wa, q_b, T_wb) + rest)
+
+
+def _check_base(T, arm: Arm, name: str):
     if T is None:
-        return arm.T_world_base.astype(dtype)
+        return arm.T_world_base
     T = as_float_array(T, name)
     if T.ndim < 2 or T.shape[-2:] != (4, 4):
         raise InputError(f"{name}: expected shape (..., 4, 4), got {tuple(T.shape)}")
     check_finite(T, name)
-    return T.astype(dtype)
+    return T
 
 
 def _prepare(arm_a, q_a, T_world_base_a, arm_b, q_b, T_world_base_b):
     q_a = check_q(arm_a, q_a, "q_a")
     q_b = check_q(arm_b, q_b, "q_b")
-    dt = jnp.result_type(q_a, q_b)
-    q_a, q_b = q_a.astype(dt), q_b.astype(dt)
-    T_wa = _check_base(T_world_base_a, arm_a, "T_world_base_a", dt)
-    T_wb = _check_base(T_world_base_b, arm_b, "T_world_base_b", dt)
+    T_wa = _check_base(T_world_base_a, arm_a, "T_world_base_a")
+    T_wb = _check_base(T_world_base_b, arm_b, "T_world_base_b")
     batch_shape({"q_a": (q_a, 1), "q_b": (q_b, 1), "T_world_base_a": (T_wa, 2), "T_world_base_b": (T_wb, 2)})
     return q_a, T_wa, q_b, T_wb
 
@@ -234,6 +239,7 @@ def relative_error(x_R_desired, x_R, rep: str):
 @functools.partial(jax.jit, static_argnames=("rep", "rows", "damping"))
 def _clik_batched(arm_a, q_a, T_wa, arm_b, q_b, T_wb, x_d, xdot_d, K_R, *, rep, rows, damping):
     _count("clik_relative")
+    q_a, T_wa, q_b, T_wb, x_d, xdot_d, K_R = _cast(q_a, T_wa, q_b, T_wb, x_d, xdot_d, K_R)
     batch = batch_shape(
         {"q_a": (q_a, 1), "q_b": (q_b, 1), "T_world_base_a": (T_wa, 2), "T_world_base_b": (T_wb, 2),
          "x_R_desired": (x_d, 1), "xdot_R_desired": (xdot_d, 1)}
@@ -305,19 +311,18 @@ def clik_relative(
     if damping is not None and not (float(damping) > 0):
         raise InputError(f"damping: expected None or a positive float, got {damping}")
     q_a, T_wa, q_b, T_wb = _prepare(arm_a, q_a, T_world_base_a, arm_b, q_b, T_world_base_b)
-    dt = q_a.dtype
-    x_d = as_float_array(x_R_desired, "x_R_desired").astype(dt)
+    x_d = as_float_array(x_R_desired, "x_R_desired")
     if x_d.ndim < 1 or x_d.shape[-1] != 6:
         raise InputError(f"x_R_desired: expected shape (..., 6), got {tuple(x_d.shape)}")
     check_finite(x_d, "x_R_desired")
     if xdot_R_desired is None:
-        xdot_d = jnp.zeros(6, dtype=dt)
+        xdot_d = jnp.zeros(6, dtype=x_d.dtype)
     else:
-        xdot_d = as_float_array(xdot_R_desired, "xdot_R_desired").astype(dt)
+        xdot_d = as_float_array(xdot_R_desired, "xdot_R_desired")
         if xdot_d.ndim < 1 or xdot_d.shape[-1] != 6:
             raise InputError(f"xdot_R_desired: expected shape (..., 6), got {tuple(xdot_d.shape)}")
         check_finite(xdot_d, "xdot_R_desired")
-    K = as_float_array(K_R, "K_R").astype(dt)
+    K = as_float_array(K_R, "K_R")
     r = len(rows)
     if K.shape not in ((), (r,), (r, r)):
         raise InputError(f"K_R: expected a scalar, ({r},) or ({r}, {r}), got {tuple(K.shape)}")
