@@ -71,11 +71,11 @@ def test_holes_on_the_underside_and_raw_mesh():
     assert sc.seen[n[:, 2] > 0.99].all()
     assert 0.5 < sc.seen.mean() < 0.95
     assert not sc.raw_mesh.is_watertight and len(sc.raw_mesh.faces) < len(s.mesh.faces)
-    # the sensor never sees a grazing surface: every seen vertex faces at least one camera within 80 degrees
+    # the sensor never sees a grazing surface: every seen vertex faces at least one camera within max_incidence_deg
     cams = sc.camera_positions
     rays = sc.precise_vertices[:, None, :] - cams[None]
     cosang = -np.sum(rays / np.linalg.norm(rays, axis=2, keepdims=True) * n[:, None], axis=2)
-    assert np.all(cosang[sc.seen].max(axis=1) > np.cos(np.deg2rad(80.0)) - 1e-9)
+    assert np.all(cosang[sc.seen].max(axis=1) > np.cos(np.deg2rad(sc.params.max_incidence_deg)) - 1e-9)
 
 
 def test_normal_noise():

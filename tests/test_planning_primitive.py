@@ -120,7 +120,7 @@ def test_cylinder_rules():
 
 def test_rejection_and_errors():
     with pytest.raises(InputError, match="max_aperture"):
-        primitive_planner(load_object("sphere"), StandInHand(max_aperture=0.05), n=30)  # diameter 0.12
+        primitive_planner(load_object("sphere"), StandInHand(max_aperture=0.05), n=30)  # diameter 0.09
     with pytest.raises(InputError, match="primitives"):
         primitive_planner(load_object("box"), HAND, n=30, primitives="manual")
     with pytest.raises(InputError, match="n:"):

@@ -17,7 +17,7 @@ name                mass kg  what
 ==================  =======  ====================================================
 box                 0.50     0.20 x 0.10 x 0.08 m block (Fig. 5.3 a)
 cylinder            0.40     r 0.04 m, h 0.20 m (Fig. 5.3 b)
-sphere              0.30     r 0.06 m (Fig. 5.3 c)
+sphere              0.30     r 0.045 m (Fig. 5.3 c)
 aeroplane           0.60     fuselage, nose, wings, tailplane, fin (Fig. 5.3 d)
 stool_1.2kg         1.20     Object 1: round-seat stool on three legs (Fig. 5.4 a)
 chair_pink_1.5kg    1.50     Object 2: child's plastic chair (Fig. 5.4 b, 6.2)
@@ -239,7 +239,7 @@ class _Spec:
 _CATALOGUE: dict[str, _Spec] = {
     "box": _Spec(lambda: [_box((0.20, 0.10, 0.08))], 0.50, "Fig. 5.3 (a) box; 0.20x0.10x0.08 m, 0.5 kg (plausible)"),
     "cylinder": _Spec(lambda: [_cyl(0.04, 0.20)], 0.40, "Fig. 5.3 (b) cylinder; r 0.04 m, h 0.20 m, 0.4 kg (plausible)"),
-    "sphere": _Spec(lambda: [Primitive("sphere", {"radius": 0.06}, np.eye(4))], 0.30, "Fig. 5.3 (c) sphere; r 0.06 m, 0.3 kg (plausible)"),
+    "sphere": _Spec(lambda: [Primitive("sphere", {"radius": 0.045}, np.eye(4))], 0.30, "Fig. 5.3 (c) sphere; r 0.045 m, 0.3 kg (plausible)"),
     "aeroplane": _Spec(_aeroplane, 0.60, "Fig. 5.3 (d) aeroplane: fuselage, nose, wings, tailplane, fin; 0.6 kg (plausible)"),
     "stool_1.2kg": _Spec(_stool, 1.20, "Object 1 (Fig. 5.4 a): stool, seat r 0.15 m at 0.42 m, 3 legs; 1.2 kg (plausible)"),
     "chair_pink_1.5kg": _Spec(_chair_pink, 1.50, "Object 2 (Fig. 5.4 b, 6.2): child's plastic chair, seat 0.28 m high; 1.5 kg (plausible)"),

@@ -79,6 +79,15 @@ class Primitive:
             return float(np.pi * self.params["radius"] ** 2 * self.params["height"])
         return float(4.0 / 3.0 * np.pi * self.params["radius"] ** 3)
 
+    @property
+    def mjcf_size(self) -> np.ndarray:
+        """MuJoCo geom ``size``: box half extents (3,), sphere radius (1,), cylinder (radius, half height) (2,)."""
+        if self.kind == "box":
+            return 0.5 * self.params["extents"]
+        if self.kind == "cylinder":
+            return np.array([self.params["radius"], 0.5 * self.params["height"]])
+        return np.array([self.params["radius"]])
+
     def transformed(self, T_new_obj: np.ndarray) -> "Primitive":
         """The same primitive expressed in another frame (``T_new_obj @ T_obj_prim``)."""
         return Primitive(self.kind, dict(self.params), np.asarray(T_new_obj, dtype=np.float64) @ self.T_obj_prim)

@@ -15,7 +15,8 @@ on a precise model, deterministically for a seed:
    centre, at ``distance`` from it, looking at it.
 3. **Visibility**: each view renders a depth image of the mesh (z-buffer
    rasterisation, perspective-correct); a vertex is seen when it is in front
-   (incidence angle below ``max_incidence_deg``), within the image, and not
+   (incidence angle below ``max_incidence_deg``, default 70 deg: fusion
+   pipelines discard grazing measurements), within the image, and not
    behind the depth image by more than ``3 mm + one pixel's depth gradient``.
 4. **Noise** of one view, the Kinect model of Nguyen, Izadi and Lovell
    (3DIMPVT 2012), for depth ``z`` [m] and incidence angle ``theta``:
@@ -67,7 +68,7 @@ class ScanParams:
     distance: float | None = None  # default: 0.6 m + 1.5 * object radius
     edge: float | None = None  # default: the edge of ~target_vertices equilateral vertices over the area
     target_vertices: int = 30000
-    max_incidence_deg: float = 80.0
+    max_incidence_deg: float = 70.0
     noise_scale: float = 1.0
     smoothing: int = 2
     fill_iterations: int = 100
