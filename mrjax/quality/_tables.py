@@ -55,35 +55,47 @@ def _devices_mesh():
     return jax.sharding.Mesh(np.array(devs), ("b",))
 
 
-def _combine(ws_list: Sequence[WrenchSet], idx: Sequence[jax.Array], torque_scale):
+_MODE = {"combined": 0, "own": 1, "fixed": 2}
+
+
+def _combine(ws_list: Sequence[WrenchSet], idx: Sequence[jax.Array], mode, lam_fixed):
     """Gather one combination's wrench set: concat robots' wrenches, common lambda.
 
     Args:
         ws_list: per-robot WrenchSets with w (G_i, W_i, 6).
         idx: per-robot scalar grasp index.
+        mode: int32 scalar, 0 "combined", 1 "own", 2 "fixed" (a runtime value,
+            so one compilation serves every torque-scale choice).
+        lam_fixed: scalar lambda used by mode 2.
     Returns:
-        w (sum W_i, 6), mask (sum W_i,).
+        w (sum W_i, 6), mask (sum W_i,), contact_index (sum W_i,) made unique
+        across robots.
     """
     ws_g = [ws.w[i] for ws, i in zip(ws_list, idx)]
     masks = [ws.mask[i] for ws, i in zip(ws_list, idx)]
     lams = [jnp.asarray(ws.torque_scale)[i] if jnp.ndim(ws.torque_scale) else jnp.asarray(ws.torque_scale)
             for ws, i in zip(ws_list, idx)]
-    if isinstance(torque_scale, str):
-        if torque_scale == "combined":
-            lam = lams[0]
-            for l in lams[1:]:
-                lam = jnp.maximum(lam, l)
-            targets = [lam] * len(lams)
-        else:  # "own"
-            targets = lams
-    else:
-        targets = [jnp.asarray(torque_scale, dtype=ws_g[0].dtype)] * len(lams)
+    lam_max = lams[0]
+    for l in lams[1:]:
+        lam_max = jnp.maximum(lam_max, l)
     parts = []
-    for w, l_own, l_new in zip(ws_g, lams, targets):
+    for w, l_own in zip(ws_g, lams):
+        l_new = jnp.where(mode == 0, lam_max, jnp.where(mode == 1, l_own, lam_fixed)).astype(w.dtype)
         safe = jnp.where(l_new > 0, l_new, 1.0)
         scale = jnp.where(l_new > 0, l_own / safe, 1.0)
         parts.append(jnp.concatenate([w[:, :3], w[:, 3:] * scale], axis=-1))
-    return jnp.concatenate(parts, axis=0), jnp.concatenate(masks, axis=0)
+    cidx, off = [], 0
+    for ws in ws_list:
+        cidx.append(jnp.asarray(ws.contact_index, jnp.int32) + off)
+        off += int(ws.n_contacts)
+    return jnp.concatenate(parts, axis=0), jnp.concatenate(masks, axis=0), jnp.concatenate(cidx, axis=0)
+
+
+def _lam_args(torque_scale, dtype):
+    """(mode, lambda) runtime arrays for :func:`_combine`."""
+    if isinstance(torque_scale, str):
+        return jnp.asarray(_MODE[torque_scale], jnp.int32), jnp.asarray(1.0, dtype)
+    return jnp.asarray(_MODE["fixed"], jnp.int32), jnp.asarray(float(torque_scale), dtype)
 
 
 def _check_torque_scale(torque_scale):
@@ -102,12 +114,14 @@ def _check_torque_scale(torque_scale):
 def combination_apply(
     kernel: Callable,
     wrench_sets: Sequence[WrenchSet],
+    extra=None,
     *,
     torque_scale="combined",
     chunk_size: int = 16384,
     shard: bool = True,
 ):
-    """Apply a single-problem ``kernel(w (W, 6), mask (W,)) -> pytree`` to every combination.
+    """Apply a single-problem ``kernel(w (W, 6), mask (W,), contact_index (W,), extra) -> pytree``
+    to every combination of the robots' grasps (Cartesian product).
 
     Combinations are the Cartesian product of the robots' grasp axes, evaluated
     in chunks of ``chunk_size`` by one jitted vmapped function (traced once per
@@ -129,7 +143,8 @@ def combination_apply(
     n_dev = 1 if mesh is None else mesh.devices.size
     chunk = min(int(chunk_size), total)
     chunk = int(math.ceil(chunk / n_dev) * n_dev)
-    fn = _chunk_fn(kernel, len(ws_list), torque_scale if isinstance(torque_scale, str) else float(torque_scale))
+    lam = _lam_args(torque_scale, ws_list[0].w.dtype)
+    fn = _chunk_fn(kernel, len(ws_list))
     strides = np.cumprod((grid[1:] + (1,))[::-1])[::-1]
     outs = []
     for start in range(0, total, chunk):
@@ -140,7 +155,7 @@ def combination_apply(
         idx_dev = jnp.asarray(idx)
         if mesh is not None:
             idx_dev = jax.device_put(idx_dev, jax.sharding.NamedSharding(mesh, jax.sharding.PartitionSpec(None, "b")))
-        res = fn(tuple(ws_list), idx_dev)
+        res = fn(tuple(ws_list), idx_dev, extra, lam)
         n_valid = min(chunk, total - start)
         outs.append(jax.tree_util.tree_map(lambda a: np.asarray(a)[:n_valid], res))
     cat = jax.tree_util.tree_map(lambda *xs: np.concatenate(xs, axis=0), *outs)
@@ -150,18 +165,209 @@ def combination_apply(
 _CHUNK_CACHE: dict = {}
 
 
-def _chunk_fn(kernel, n_robots: int, torque_scale):
-    key = (kernel, n_robots, torque_scale)
+def _chunk_fn(kernel, n_robots: int):
+    """One jitted chunk evaluator per (kernel, robot count)."""
+    key = (kernel, n_robots)
     fn = _CHUNK_CACHE.get(key)
     if fn is None:
 
-        def one(ws_tuple, idx_col):
-            w, mask = _combine(ws_tuple, [idx_col[r] for r in range(n_robots)], torque_scale)
-            return kernel(w, mask)
+        def one(ws_tuple, idx_col, extra, lam):
+            w, mask, cidx = _combine(ws_tuple, [idx_col[r] for r in range(n_robots)], *lam)
+            return kernel(w, mask, cidx, extra)
 
         @jax.jit
-        def fn(ws_tuple, idx):
-            return jax.vmap(lambda col: one(ws_tuple, col), in_axes=1)(idx)
+        def fn(ws_tuple, idx, extra, lam):
+            return jax.vmap(lambda col: one(ws_tuple, col, extra, lam), in_axes=1)(idx)
 
         _CHUNK_CACHE[key] = fn
     return fn
+
+
+# ----------------------------------------------------------------------------
+# metrics as single-problem kernels
+
+
+def _metric_spec(metric, dtype):
+    """Normalise ``metric`` to (kind, norm, gauge vertices or None, label)."""
+    from mrjax.quality._qdistance import check_q_vertices
+    from mrjax.quality._tasks import Task
+
+    if isinstance(metric, str):
+        m = metric.lower()
+        if m in ("epsilon", "epsilon_l1", "eps", "l1"):
+            return "epsilon", "L1", None, "epsilon_L1"
+        if m in ("epsilon_linf", "linf"):
+            return "epsilon", "Linf", None, "epsilon_Linf"
+        from mrjax.quality._tasks import TASK_NAMES, load_task
+
+        if metric in TASK_NAMES:
+            metric = load_task(metric)
+        else:
+            raise InputError(
+                f"metric: expected 'epsilon', 'epsilon_Linf', a task name {TASK_NAMES}, a Task or Q-set vertices (K, 6); got {metric!r}"
+            )
+    if isinstance(metric, Task):
+        U = check_q_vertices(metric.vertices, name="metric")
+        return "q", "L1", jnp.asarray(U, dtype=dtype), f"Q:{metric.name}"
+    U = check_q_vertices(metric, name="metric")
+    return "q", "L1", jnp.asarray(U, dtype=dtype), "Q"
+
+
+_KERNELS: dict = {}
+
+
+def _kernel(kind: str, norm: str, n_contacts: int, buffers, signed: bool):
+    """A stable (cached) single-problem kernel ``(w, mask, cidx, U) -> dict``."""
+    key = (kind, norm, n_contacts, buffers, signed)
+    k = _KERNELS.get(key)
+    if k is not None:
+        return k
+    from mrjax.quality._epsilon import epsilon_kernel
+    from mrjax.quality._qdistance import q_distance_kernel
+
+    if kind == "q" and signed:
+
+        def k(w, mask, cidx, U):
+            r = q_distance_kernel(w, mask, U)
+            return {"value": r.q, "force_closure": r.force_closure, "certified": r.certified & r.converged}
+
+    else:
+
+        def k(w, mask, cidx, U):
+            r = epsilon_kernel(w, mask, cidx, U, n_contacts=n_contacts, norm=norm, buffers=buffers)
+            return {"value": r.value, "force_closure": r.force_closure, "certified": r.certified}
+
+    _KERNELS[key] = k
+    return k
+
+
+def _recompute_uncertified(out, ws_list, kind, norm, U, lam, signed, buffers):
+    """Recompute the cells a fixed-buffer kernel could not certify, with larger buffers."""
+    from mrjax.quality._epsilon import epsilon_kernel
+
+    bad = np.argwhere(~np.asarray(out["certified"]))
+    if bad.size == 0 or (kind == "q" and signed):
+        return out
+    n_contacts = sum(int(ws.n_contacts) for ws in ws_list)
+    for k in (2, 4):
+        if bad.size == 0:
+            break
+        big = buffers.scaled(k)
+
+        @jax.jit
+        def redo(ws_tuple, idx, U):
+            def one(col):
+                w, mask, cidx = _combine(ws_tuple, [col[r] for r in range(len(ws_list))], *lam)
+                r = epsilon_kernel(w, mask, cidx, U, n_contacts=n_contacts, norm=norm, buffers=big)
+                return r.value, r.force_closure, r.certified
+
+            return jax.vmap(one, in_axes=1)(idx)
+
+        v, fc, cert = redo(tuple(ws_list), jnp.asarray(bad.T, jnp.int32), U)
+        v, fc, cert = np.asarray(v), np.asarray(fc), np.asarray(cert)
+        for n, cell in enumerate(map(tuple, bad)):
+            if cert[n]:
+                out["value"][cell] = v[n]
+                out["force_closure"][cell] = fc[n]
+                out["certified"][cell] = True
+        bad = bad[~cert]
+    return out
+
+
+def _single_fc(ws: WrenchSet, chunk_size: int) -> np.ndarray:
+    from mrjax.quality._epsilon import epsilon_info
+
+    return np.asarray(epsilon_info(ws, norm="L1", chunk_size=chunk_size).force_closure)
+
+
+def tuple_table(
+    wrench_sets: Sequence[WrenchSet],
+    metric="epsilon",
+    *,
+    torque_scale="combined",
+    signed: bool = False,
+    chunk_size: int = 16384,
+    buffers=None,
+    shard: bool = True,
+) -> QualityTable:
+    """Cooperative quality of every N-tuple of the robots' grasps (3.21)-(3.23).
+
+    For each combination ``(x_1, ..., x_N)`` the multi-robot wrench set is the
+    union of the robots' primitive wrenches (3.21) with a common torque scale
+    (module docstring) and the metric is exact:
+
+    - ``metric="epsilon"``: C-epsilon (3.22), L1 (the union hull);
+      ``"epsilon_Linf"``: the L-infinity variant (3.12)-(3.13) on the union of contacts;
+    - a task (``"T1"``..``"T6"``, a ``Task`` or Q vertices ``(K, 6)``): CQ (3.23),
+      ``|d-_Q|`` inside and 0 where not force closure; ``signed=True`` gives the
+      signed Q-distance (``-d+`` outside) instead.
+
+    Validity (Ch. 3.4): a combination is valid only if each robot's own grasp
+    is force closure.
+
+    Args:
+        wrench_sets: one ``WrenchSet`` per robot, ``w (G_i, W_i, 6)``.
+        metric: see above.
+        torque_scale: ``"combined"``, ``"own"`` or a float (module docstring).
+        signed: for task metrics, return the signed Q-distance.
+        chunk_size: combinations per kernel call (memory bound).
+        buffers: EPA buffers (default ``mrjax.quality.DEFAULT_BUFFERS``);
+            uncertified cells are recomputed with 2x and 4x larger buffers.
+        shard: shard each chunk over all devices present.
+
+    Returns:
+        ``QualityTable`` of shape ``(G_1, ..., G_N)``.
+
+    >>> import numpy as np
+    >>> from mrjax import quality as mq
+    >>> p = np.array([[0.05, 0, 0], [-0.05, 0, 0], [0, 0.05, 0]])
+    >>> cs = mq.ContactSet.create(np.stack([p, p]), np.stack([-p, -p]) / 0.05, 0.8)
+    >>> ws = mq.primitive_wrenches(cs)
+    >>> mq.pair_table(ws, ws).shape
+    (2, 2)
+    """
+    from mrjax.quality._epa import DEFAULT_BUFFERS
+
+    ws_list = _as_list(wrench_sets)
+    _check_torque_scale(torque_scale)
+    dtype = ws_list[0].w.dtype
+    kind, norm, U, label = _metric_spec(metric, dtype)
+    buffers = buffers or DEFAULT_BUFFERS
+    n_contacts = sum(int(ws.n_contacts) for ws in ws_list)
+    kern = _kernel(kind, norm, n_contacts, buffers, signed)
+    out = combination_apply(kern, ws_list, U, torque_scale=torque_scale, chunk_size=chunk_size, shard=shard)
+    out = {k: np.array(v) for k, v in out.items()}
+    out = _recompute_uncertified(out, ws_list, kind, norm, U, _lam_args(torque_scale, dtype), signed, buffers)
+    if not out["certified"].all():
+        import warnings
+
+        warnings.warn(
+            f"{int((~out['certified']).sum())} combinations could not be certified exact; "
+            "their values are lower bounds (QualityTable.certified is False there)",
+            RuntimeWarning,
+            stacklevel=2,
+        )
+    valid = np.ones(out["value"].shape, dtype=bool)
+    for r, ws in enumerate(ws_list):
+        fc_r = _single_fc(ws, chunk_size)
+        shape = [1] * len(ws_list)
+        shape[r] = -1
+        valid &= fc_r.reshape(shape)
+    return QualityTable(
+        value=jnp.asarray(out["value"]),
+        force_closure=jnp.asarray(out["force_closure"]),
+        valid=jnp.asarray(valid),
+        certified=jnp.asarray(out["certified"]),
+        metric=label,
+    )
+
+
+def pair_table(ws1: WrenchSet, ws2: WrenchSet, metric="epsilon", **kwargs) -> QualityTable:
+    """Cooperative quality of every pair of two robots' grasps, ``(G1, G2)``; see :func:`tuple_table`."""
+    return tuple_table([ws1, ws2], metric, **kwargs)
+
+
+def single_table(ws: WrenchSet, metric="epsilon", **kwargs) -> QualityTable:
+    """Quality of each of one robot's grasps, ``(G,)`` (own torque scale); see :func:`tuple_table`."""
+    kwargs.setdefault("torque_scale", "own")
+    return tuple_table([ws], metric, **kwargs)

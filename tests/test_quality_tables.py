@@ -1,0 +1,155 @@
+"""Pair / N-tuple quality tables vs per-combination qhull and HiGHS references (Ch. 3.4)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy.optimize import linprog
+from scipy.spatial import ConvexHull, QhullError
+
+import jax
+
+from mrjax import quality as mq
+from mrjax._errors import InputError
+
+MU = (0.4, 1.0, 0.7)
+CHUNK = 32  # one chunk size everywhere: one compilation per kernel
+
+
+def _grasps(rng, G, C, mu, spread=0.35):
+    """Random contact sets on a sphere of radius 0.1 m with perturbed inward normals."""
+    p = rng.normal(size=(G, C, 3))
+    p = 0.1 * p / np.linalg.norm(p, axis=-1, keepdims=True)
+    n = -p / 0.1 + spread * rng.normal(size=p.shape)
+    return mq.ContactSet.create(p, n, mu)
+
+
+def _qhull_eps(w):
+    try:
+        h = ConvexHull(w)
+    except QhullError:
+        return 0.0
+    return max(0.0, -float(h.equations[:, -1].max()))
+
+
+def _combined(css, idx, lam=None):
+    """The reference's own construction: wrenches of each robot with the common lambda (3.20)."""
+    pts = [np.asarray(cs.points)[i] for cs, i in zip(css, idx)]
+    if lam is None:
+        lam = max(np.linalg.norm(p, axis=1).max() for p in pts)
+    ws = []
+    for cs, i in zip(css, idx):
+        c = mq.ContactSet.create(np.asarray(cs.points)[i], np.asarray(cs.normals)[i], np.asarray(cs.mu)[i])
+        ws.append(np.asarray(mq.primitive_wrenches(c, torque_scale=lam).w))
+    return np.vstack(ws)
+
+
+@pytest.fixture(scope="module")
+def robots():
+    rng = np.random.default_rng(7)
+    css = [_grasps(rng, G, 3, mu) for G, mu in zip((6, 5, 3), MU)]
+    wss = [mq.primitive_wrenches(cs) for cs in css]
+    return css, wss
+
+
+def test_pair_table_matches_qhull_per_pair(robots):
+    css, wss = robots
+    tab = mq.pair_table(wss[0], wss[1], chunk_size=CHUNK)
+    assert tab.shape == (6, 5) and bool(np.all(tab.certified))
+    fc1 = np.asarray(mq.force_closure(wss[0]))
+    fc2 = np.asarray(mq.force_closure(wss[1]))
+    for i in range(6):
+        for j in range(5):
+            ref = _qhull_eps(_combined(css[:2], (i, j)))
+            assert abs(float(tab.value[i, j]) - ref) <= 1e-9, (i, j)
+            assert bool(tab.force_closure[i, j]) == (ref > 0)
+            assert bool(tab.valid[i, j]) == bool(fc1[i] and fc2[j])
+
+
+def test_triple_table_matches_qhull(robots):
+    css, wss = robots
+    tab = mq.tuple_table(wss, "epsilon", chunk_size=CHUNK)
+    assert tab.shape == (6, 5, 3)
+    rng = np.random.default_rng(1)
+    for _ in range(12):
+        idx = tuple(int(rng.integers(g)) for g in (6, 5, 3))
+        ref = _qhull_eps(_combined(css, idx))
+        assert abs(float(tab.value[idx]) - ref) <= 1e-9, idx
+
+
+def test_fixed_torque_scale_and_own(robots):
+    css, wss = robots
+    tab = mq.pair_table(wss[0], wss[1], torque_scale=0.25, chunk_size=CHUNK)
+    for i, j in ((0, 0), (3, 2), (5, 4)):
+        ref = _qhull_eps(_combined(css[:2], (i, j), lam=0.25))
+        assert abs(float(tab.value[i, j]) - ref) <= 1e-9
+    with pytest.raises(InputError, match="torque_scale"):
+        mq.pair_table(wss[0], wss[1], torque_scale=-1.0)
+    with pytest.raises(InputError, match="metric"):
+        mq.pair_table(wss[0], wss[1], metric="volume")
+
+
+def _q_ref(w, U):
+    """|d-_Q| by K ray-shooting LPs with HiGHS (0 when any LP says the origin is not interior)."""
+    W = w.shape[0]
+    best = np.inf
+    for u in U:
+        # max rho s.t. rho u = sum alpha_i w_i, sum alpha = 1, alpha >= 0, rho >= 0
+        c = np.zeros(W + 1)
+        c[-1] = -1.0
+        A = np.zeros((7, W + 1))
+        A[:6, :W] = w.T
+        A[:6, -1] = -u
+        A[6, :W] = 1.0
+        b = np.zeros(7)
+        b[6] = 1.0
+        r = linprog(c, A_eq=A, b_eq=b, bounds=[(0, None)] * (W + 1), method="highs")
+        if r.status != 0:
+            return np.inf
+        best = min(best, -r.fun)
+    return best
+
+
+def test_task_table_matches_highs(robots):
+    css, wss = robots
+    task = mq.load_task("T2")
+    tab = mq.pair_table(wss[0], wss[1], task, chunk_size=CHUNK)
+    U = np.asarray(task.vertices)
+    for i, j in ((0, 0), (1, 3), (4, 2), (5, 4)):
+        w = _combined(css[:2], (i, j))
+        ref = _q_ref(w, U)
+        fc = _qhull_eps(w) > 0
+        assert bool(tab.force_closure[i, j]) == fc
+        if fc:
+            assert abs(float(tab.value[i, j]) - ref) <= 1e-7
+        else:
+            assert float(tab.value[i, j]) == 0.0
+
+
+def test_sharded_equals_unsharded(robots):
+    css, wss = robots
+    assert len(jax.devices()) == 4  # conftest: 4 host devices
+    a = mq.pair_table(wss[0], wss[1], chunk_size=CHUNK, shard=True)
+    b = mq.pair_table(wss[0], wss[1], chunk_size=CHUNK, shard=False)
+    np.testing.assert_allclose(np.asarray(a.value), np.asarray(b.value), rtol=0, atol=1e-12)
+    np.testing.assert_array_equal(np.asarray(a.valid), np.asarray(b.valid))
+
+
+def test_bad_inputs(robots):
+    _, wss = robots
+    with pytest.raises(InputError, match="wrench_sets"):
+        mq.tuple_table(wss[0])
+    with pytest.raises(InputError, match="wrench_sets"):
+        mq.tuple_table([])
+
+
+def test_table_kernel_traces_once_per_shape(robots):
+    from mrjax.quality._epsilon import TRACE_COUNT
+
+    _, wss = robots
+    mq.pair_table(wss[0], wss[1], chunk_size=CHUNK)
+    before = TRACE_COUNT["epsilon_kernel"]
+    mq.pair_table(wss[0], wss[1], chunk_size=CHUNK)
+    mq.pair_table(wss[0], wss[1], chunk_size=CHUNK, torque_scale=0.3)
+    mq.pair_table(wss[0], wss[1], chunk_size=CHUNK, torque_scale="own")
+    assert TRACE_COUNT["epsilon_kernel"] == before
