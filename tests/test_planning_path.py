@@ -165,3 +165,15 @@ def test_bad_inputs():
         path_planner(obj, object(), n=5)
     with pytest.raises(InputError, match="thumb_axis"):
         path_planner(obj, StandInHand(thumb_axis=(0.0, 0.0, 2.0)), n=5)
+
+
+@pytest.mark.parametrize("hand_name", ["barrett", "jaco"])
+def test_with_the_real_hands(hand_name):
+    from mrjax.models import load_hand
+
+    hand = load_hand(hand_name)
+    h = path_planner(load_object("box"), hand, n=50)
+    assert h.n == 50 and h.embodiment == hand_name and h.preshape.shape == (50, hand.n_preshape)
+    check_frames(h, hand)
+    names = list(hand.preshapes)
+    np.testing.assert_array_equal(np.asarray(h.preshape[: len(names)]), np.stack([hand.preshapes[k] for k in names]).reshape(len(names), -1))

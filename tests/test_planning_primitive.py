@@ -135,3 +135,25 @@ def test_deterministic():
     a = primitive_planner(load_object("aeroplane"), HAND, n=150)
     b = primitive_planner(load_object("aeroplane"), HAND, n=150)
     np.testing.assert_array_equal(np.asarray(a.poses), np.asarray(b.poses))
+
+
+def test_scanned_object_auto_decomposition_and_rays():
+    """Scanned meshes have no assembly primitives: the planner fits them and its rays still hit the noisy mesh."""
+    obj = load_object("table_1.9kg", scanned=True, seed=0)
+    with pytest.raises(InputError, match="assembly"):
+        primitive_planner(obj, HAND, n=30, primitives="assembly")
+    h, det = primitive_planner(obj, HAND, n=200, return_details=True)
+    kinds = sorted(p.kind for p in det["primitives"])
+    assert kinds.count("box") >= 1 and kinds.count("cylinder") >= 4  # top and four legs
+    d = MeshRaycaster(obj.mesh).distances(np.asarray(h.poses[:, :3]), np.asarray(h.approach))
+    assert np.mean(d > 0) > 0.98
+
+
+@pytest.mark.parametrize("hand_name", ["barrett", "jaco"])
+def test_with_the_real_hands(hand_name):
+    from mrjax.models import load_hand
+
+    hand = load_hand(hand_name)
+    h = primitive_planner(load_object("cylinder"), hand, n=64)
+    assert h.n == 64 and h.embodiment == hand_name and h.preshape.shape == (64, hand.n_preshape)
+    check_frames(h, hand)
