@@ -177,3 +177,12 @@ def test_with_the_real_hands(hand_name):
     check_frames(h, hand)
     names = list(hand.preshapes)
     np.testing.assert_array_equal(np.asarray(h.preshape[: len(names)]), np.stack([hand.preshapes[k] for k in names]).reshape(len(names), -1))
+
+
+def test_dtype_follows_the_precision_setting():
+    import jax
+
+    with jax.enable_x64(False):
+        h = path_planner(load_object("sphere"), HAND, n=10)
+        assert h.poses.dtype == np.float32 and h.approach.dtype == np.float32 and h.preshape.dtype == np.float32
+    np.testing.assert_allclose(np.linalg.norm(np.asarray(h.poses[:, 3:]), axis=1), 1.0, atol=1e-6)
