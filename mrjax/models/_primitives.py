@@ -22,7 +22,6 @@ convex collision parts of scanned meshes come from the same voxel split
 from __future__ import annotations
 
 import dataclasses
-import functools
 import hashlib
 from typing import Any, Mapping
 
@@ -537,14 +536,18 @@ def fit_primitives(
     return Decomposition(primitives=prims, ious=ious, labels=labels, grid=grid, n_parts=len(parts))
 
 
-@functools.lru_cache(maxsize=64)
-def _fit_cached(key: str, mesh: trimesh.Trimesh, resolution: int, min_iou: float) -> Decomposition:
-    return fit_primitives(mesh, resolution=resolution, min_iou=min_iou)
+_FIT_CACHE: dict[tuple, Decomposition] = {}
+_FIT_CACHE_SIZE = 64
 
 
 def fit_primitives_cached(mesh: trimesh.Trimesh, *, resolution: int = 64, min_iou: float = 0.85) -> Decomposition:
-    """:func:`fit_primitives` memoised on the mesh's SHA-256 and the settings (meshes must not be mutated)."""
-    return _fit_cached(mesh_sha256(mesh), mesh, int(resolution), float(min_iou))
+    """:func:`fit_primitives` memoised on the mesh's SHA-256 and the settings (oldest entries dropped first)."""
+    key = (mesh_sha256(mesh), int(resolution), float(min_iou))
+    if key not in _FIT_CACHE:
+        if len(_FIT_CACHE) >= _FIT_CACHE_SIZE:
+            _FIT_CACHE.pop(next(iter(_FIT_CACHE)))
+        _FIT_CACHE[key] = fit_primitives(mesh, resolution=resolution, min_iou=min_iou)
+    return _FIT_CACHE[key]
 
 
 def mesh_sha256(mesh: trimesh.Trimesh) -> str:

@@ -19,7 +19,6 @@ jitted MJX closing.
 from __future__ import annotations
 
 import dataclasses
-import functools
 
 import jax.numpy as jnp
 import numpy as np
@@ -177,17 +176,20 @@ def check_object(obj) -> None:
         raise InputError("obj.mesh: expected a non-empty trimesh.Trimesh")
 
 
-@functools.lru_cache(maxsize=32)
-def _surface_samples_cached(key: str, mesh: trimesh.Trimesh, count: int) -> np.ndarray:
-    pts, _ = trimesh.sample.sample_surface(mesh, count, seed=0)
-    return np.concatenate([np.asarray(mesh.vertices), pts], axis=0)
+_SAMPLES: dict[tuple[str, int], np.ndarray] = {}
 
 
 def surface_samples(mesh: trimesh.Trimesh, count: int = 20000) -> np.ndarray:
-    """Mesh vertices plus ``count`` deterministic (seed 0) area-uniform surface samples ``(M, 3)``."""
-    from mrjax.models._objects import mesh_sha256
+    """Mesh vertices plus ``count`` deterministic (seed 0) area-uniform surface samples ``(M, 3)`` (memoised per mesh hash)."""
+    from mrjax.models._primitives import mesh_sha256
 
-    return _surface_samples_cached(mesh_sha256(mesh), mesh, count)
+    key = (mesh_sha256(mesh), int(count))
+    if key not in _SAMPLES:
+        if len(_SAMPLES) >= 32:
+            _SAMPLES.pop(next(iter(_SAMPLES)))
+        pts, _ = trimesh.sample.sample_surface(mesh, count, seed=0)
+        _SAMPLES[key] = np.concatenate([np.asarray(mesh.vertices), pts], axis=0)
+    return _SAMPLES[key]
 
 
 def make_hypotheses(info: HandInfo, p_obj_palm, approach, thumb, preshape_idx, planner: str) -> Hypotheses:
