@@ -23,6 +23,7 @@ from mrjax.control._controller import (
     JointLimits,
     Reference,
     StepInfo,
+    binary_switching_velocity,
     choose_projector,
     default_params,
     hierarchical_velocity,
@@ -31,9 +32,11 @@ from mrjax.control._controller import (
 )
 from mrjax.control._linalg import damped_pinv, min_eigenvalue, null_projector, pinv, sv_damping, task_priority
 from mrjax.control._rollout import Rollout, rollout, rollout_jit
+from mrjax.control._tune import CostWeights, cost_terms, grid_search, rollout_cost, tune
 
 __all__ = [
     "Case",
+    "CostWeights",
     "ControlParams",
     "ControlState",
     "DUAL_ARM_CASES",
@@ -45,10 +48,13 @@ __all__ = [
     "StepInfo",
     "activation",
     "binary_activation",
+    "binary_switching_velocity",
     "choose_projector",
+    "cost_terms",
     "damped_pinv",
     "default_params",
     "dual_arm_case",
+    "grid_search",
     "hierarchical_velocity",
     "joint_limit_projector",
     "min_eigenvalue",
@@ -57,8 +63,10 @@ __all__ = [
     "planar_case",
     "repulsive_velocity",
     "rollout",
+    "rollout_cost",
     "rollout_jit",
     "step",
     "sv_damping",
     "task_priority",
+    "tune",
 ]

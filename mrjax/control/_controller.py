@@ -31,6 +31,7 @@ __all__ = [
     "Reference",
     "StepInfo",
     "choose_projector",
+    "binary_switching_velocity",
     "hierarchical_velocity",
     "joint_limit_projector",
     
@@ -110,7 +111,8 @@ class DualArm:
         rows_r: rows of the relative task.
         null_a, null_b: whether the joint-limit velocity of A (B) is projected into its
             arm's task null space (P_A) or passed through the identity (8.8).
-        activation: ``"tanh"`` (8.5) or ``"binary"`` (related-work baseline).
+        activation: ``"tanh"`` (8.5) or ``"binary"`` (related-work baseline: binary
+            activation switching a joint-space task, :func:`binary_switching_velocity`).
         hierarchy: ``"strict"`` (default) or ``"additive"`` ((8.6) as printed); see
             :func:`hierarchical_velocity`.
     """
@@ -291,6 +293,38 @@ def hierarchical_velocity(
     return q1 + q2 + N1 @ rep_2 + N12 @ rep_3
 
 
+def binary_switching_velocity(J_r, v_r, J_a_full, v_a, w, qdot_plus, *, sv_eps, lam_max):
+    """The binary-switching baseline of the related work ([188, 189]) for comparison with (8.6).
+
+    Critical joints (binary activation w_i = 1, i.e. alpha_i < beta_i) become a joint-space
+    task J_L = diag(w), xdot_L = qdot_plus, inserted between the relative task and the world
+    task; the world task is solved in the null space of both:
+    qdot = q_1 + (J_L N_1)^+ (xdot_L - J_L q_1) + N_1L (J_A N_1L)^+ (v_A - J_A q_1L).
+    When a joint enters its band the task stack changes at once, so the joint velocity
+    command jumps; that is the transient Ch. 8.1 attributes to these methods. The joint-space
+    task's inverse is the exact (SVD) pseudo-inverse, since diag(w) has zero rows by design.
+
+    Args:
+        as :func:`hierarchical_velocity`, with ``w (n,)`` in {0, 1}.
+
+    Returns:
+        ``(n,)`` joint velocity.
+    """
+    n = J_r.shape[1]
+    eye = jnp.eye(n, dtype=J_r.dtype)
+    Jr_p = damped_pinv(J_r, sv_eps=sv_eps, lam_max=lam_max)
+    q1 = Jr_p @ v_r
+    N1 = eye - Jr_p @ J_r
+    J_L = jnp.diag(w)
+    JLN1 = J_L @ N1
+    JLN1_p = jnp.linalg.pinv(JLN1, rtol=1e-6)
+    q1l = q1 + JLN1_p @ (w * qdot_plus - J_L @ q1)
+    N1l = N1 - JLN1_p @ JLN1
+    J2N = J_a_full @ N1l
+    J2N_p = damped_pinv(J2N, sv_eps=sv_eps, lam_max=lam_max)
+    return q1l + J2N_p @ (v_a - J_a_full @ q1l)
+
+
 def _dual_kinematics(system: "DualArm", q_a, q_b):
     """T_ba_ae, J_a (A's base frame), J_b (B's base frame), T_ae_be, J_R (twist rows, frame Ae)."""
     from mrjax import kinematics as mk
@@ -313,6 +347,10 @@ def _inv_T(T):
 def _all_finite(tree) -> jax.Array:
     leaves = [jnp.all(jnp.isfinite(x)) for x in jax.tree_util.tree_leaves(tree)]
     return jnp.all(jnp.stack(leaves))
+
+
+#: Number of times :func:`step` has been traced (a compile-once check for hot loops).
+TRACE_COUNT = {"step": 0}
 
 
 def step(params: ControlParams, state: ControlState, reference: Reference, *, system: DualArm):
@@ -341,6 +379,7 @@ def step(params: ControlParams, state: ControlState, reference: Reference, *, sy
     >>> qdot.shape, bool(info.fault)
     ((6,), False)
     """
+    TRACE_COUNT["step"] += 1
     n_a, n_b = system.n_a, system.n_b
     ok_in = _all_finite((state, reference, params))
     q = jnp.where(jnp.isfinite(state.q), state.q, jnp.zeros_like(state.q))
@@ -361,10 +400,13 @@ def step(params: ControlParams, state: ControlState, reference: Reference, *, sy
         J_a[ra, :], J_b[rb, :], null_a=system.null_a, null_b=system.null_b, sv_eps=sv_eps, lam_max=lam_max
     )
     same_level = jnp.asarray(np.concatenate([np.full(n_a, not system.null_a), np.full(n_b, not system.null_b)]))
-    qdot = hierarchical_velocity(
-        J_r_full[rr, :], v_r, J_a_full, v_a, P_x, qdot_plus,
-        sv_eps=sv_eps, lam_max=lam_max, hierarchy=system.hierarchy, same_level=same_level,
-    )
+    if system.activation == "binary":
+        qdot = binary_switching_velocity(J_r_full[rr, :], v_r, J_a_full, v_a, w, qdot_plus, sv_eps=sv_eps, lam_max=lam_max)
+    else:
+        qdot = hierarchical_velocity(
+            J_r_full[rr, :], v_r, J_a_full, v_a, P_x, qdot_plus,
+            sv_eps=sv_eps, lam_max=lam_max, hierarchy=system.hierarchy, same_level=same_level,
+        )
     ok = ok_in & jnp.all(jnp.isfinite(qdot))
     qdot = jnp.where(ok, qdot, jnp.zeros_like(qdot))
     info = StepInfo(fault=~ok, e_r=e_r, e_a=e_a, w=w, qdot_plus=qdot_plus)

@@ -1,0 +1,122 @@
+"""The cooperative step (8.6): priorities, faults, singularities, compile-once, projector choice."""
+
+import jax
+import jax.numpy as jnp
+import jax_dataclasses as jdc
+import numpy as np
+import pytest
+
+from mrjax import control as mc
+from mrjax import kinematics as mk
+from mrjax.control._controller import TRACE_COUNT
+
+
+@pytest.fixture(scope="module")
+def dual_batch():
+    """One compiled, vmapped 13-DoF step evaluated on random, NaN, inf and singular states."""
+    case = mc.dual_arm_case("C", period=2.0)
+    sysm = jdc.replace(case.system, limits=jdc.replace(case.system.limits, active=jnp.zeros(13, bool)))
+    rng = np.random.default_rng(0)
+    qs = np.asarray(case.q0)[None, :] + 0.3 * rng.standard_normal((64, 13))
+    extra = np.stack([np.asarray(case.q0)] * 5)
+    extra[0, 3] = np.nan
+    extra[1, 0] = np.inf
+    extra[2] = 0.0  # both arms stretched: singular
+    extra[3, 6:] = 0.0
+    extra[4, :6] = 0.0
+    qs = jnp.asarray(np.concatenate([qs, extra]))
+    ref = case.reference_at(5)
+    f = jax.jit(jax.vmap(lambda q: mc.step(case.params, mc.ControlState(q), ref, system=sysm)))
+    qdot, info = f(qs)
+    return case, sysm, ref, qs, qdot, info
+
+
+def test_relative_task_exact_and_world_task_met_when_feasible(dual_batch):
+    """13-DoF dual arm: J_R qdot = xdot_R + K_R e_R (priority 1) to 1e-10, and (strict) J_A qdot = xdot_A + K e."""
+    case, sysm, ref, qs, qdot, info = dual_batch
+    qs, qdot = qs[:64], qdot[:64]
+    e_r, e_a = info.e_r[:64], info.e_a[:64]
+    J_R = np.asarray(mk.relative_jacobian(sysm.arm_a, qs[:, :6], sysm.T_world_ba, sysm.arm_b, qs[:, 6:], sysm.T_world_bb))
+    J_A = np.asarray(mk.geometric_jacobian(sysm.arm_a, qs[:, :6]))
+    ok = np.linalg.svd(J_R, compute_uv=False)[:, -1] > 0.06
+    assert ok.sum() > 40
+    v_r = np.asarray(ref.v_ae_rel[None, :] + case.params.K_R[None, :] * e_r)
+    v_a = np.asarray(ref.v_ba_ae[None, :] + case.params.K[None, :] * e_a)
+    res_r = np.einsum("bij,bj->bi", J_R, np.asarray(qdot)) - v_r
+    res_a = np.einsum("bij,bj->bi", J_A, np.asarray(qdot[:, :6])) - v_a
+    assert np.abs(res_r[ok]).max() < 1e-10
+    # where the stacked 12 x 13 task is well conditioned (feasible), the world task is met too
+    stacked = np.concatenate([J_R, np.concatenate([J_A, np.zeros((64, 6, 7))], axis=2)], axis=1)
+    ok2 = ok & (np.linalg.svd(stacked, compute_uv=False)[:, -1] > 0.06)
+    assert ok2.sum() > 20
+    assert np.abs(res_a[ok2]).max() < 1e-9
+    assert not bool(np.any(np.asarray(info.fault[:64])))
+
+
+def test_nan_state_gives_zero_command_and_fault(dual_batch):
+    *_, qdot, info = dual_batch
+    fault = np.asarray(info.fault)
+    assert fault[64] and fault[65]
+    np.testing.assert_array_equal(np.asarray(qdot[64:66]), 0.0)
+
+
+def test_singular_configurations_give_finite_commands(dual_batch):
+    *_, qdot, info = dual_batch
+    assert not np.any(np.asarray(info.fault[66:]))
+    assert np.all(np.isfinite(np.asarray(qdot)))
+
+
+@pytest.fixture(scope="module")
+def planar():
+    return mc.planar_case("II", duration=0.5, dt=0.05)
+
+
+def test_nan_reference_and_params_fault_and_finite_gradients(planar):
+    case = planar
+    f = jax.jit(lambda p, q, r: mc.step(p, mc.ControlState(q), r, system=case.system))
+    ref = case.reference_at(0)
+    bad_ref = jdc.replace(ref, v_ba_ae=ref.v_ba_ae.at[0].set(jnp.nan))
+    qdot, info = f(case.params, case.q0, bad_ref)
+    assert bool(info.fault) and np.all(np.asarray(qdot) == 0.0)
+    bad_p = jdc.replace(case.params, H=case.params.H.at[1].set(jnp.inf))
+    qdot, info = f(bad_p, case.q0, ref)
+    assert bool(info.fault) and np.all(np.asarray(qdot) == 0.0)
+    qdot, info = f(case.params, case.q0, ref)
+    assert not bool(info.fault) and np.any(np.asarray(qdot) != 0.0)
+    # gradients w.r.t. the gains are finite, also at a singular (stretched) configuration
+    g = jax.jit(jax.grad(lambda p, q: jnp.sum(mc.step(p, mc.ControlState(q), ref, system=case.system)[0] ** 2)))
+    for q in (case.q0, jnp.zeros(6)):
+        gp = g(case.params, q)
+        assert all(np.all(np.isfinite(np.asarray(x))) for x in jax.tree_util.tree_leaves(gp))
+
+
+def test_step_traces_once_per_shape(planar):
+    case = planar
+    f = jax.jit(lambda p, q, r: mc.step(p, mc.ControlState(q), r, system=case.system))
+    f(case.params, case.q0, case.reference_at(0))[0].block_until_ready()
+    before = TRACE_COUNT["step"]
+    rng = np.random.default_rng(1)
+    for k in range(5):
+        q = case.q0 + 0.1 * jnp.asarray(rng.standard_normal(6))
+        f(case.params, q, case.reference_at(k))[0].block_until_ready()
+    assert TRACE_COUNT["step"] == before
+    # a rollout traces the step once, however many steps it has, and never again for new values
+    roll = jax.jit(lambda q0: mc.rollout(case.params, case.system, q0, case.references, dt=case.dt).q)
+    before = TRACE_COUNT["step"]
+    roll(case.q0).block_until_ready()
+    assert TRACE_COUNT["step"] - before == 1
+    roll(case.q0 + 0.01).block_until_ready()
+    assert TRACE_COUNT["step"] - before == 1
+
+
+def test_choose_projector_rules():
+    xyphi, xy, full = (0, 1, 5), (0, 1), (0, 1, 2, 3, 4, 5)
+    assert mc.choose_projector(3, 3, xyphi, xyphi, xyphi, rule="per_arm") == "I_AB"  # Case I
+    assert mc.choose_projector(3, 3, xy, xy, xyphi, rule="per_arm") == "P_AB"  # Case II
+    assert mc.choose_projector(3, 3, xyphi, xy, xyphi, rule="per_arm") == "P_IB"  # Case III (as Ch. 8.3)
+    assert mc.choose_projector(3, 3, xyphi, xy, xyphi, rule="coupled") == "I_AB"  # Case III cured
+    assert mc.choose_projector(3, 3, xy, xy, xyphi, rule="coupled") == "P_AB"
+    assert mc.choose_projector(6, 7, full, full, full) == "P_IB"  # Jaco (A) + LWR4+ (B)
+    assert mc.choose_projector(7, 6, full, full, full) == "P_IA"
+    assert mc.planar_case("III", duration=0.1).system.projector == "P_IB"
+    assert mc.planar_case("III", rule="coupled", duration=0.1).system.projector == "I_AB"
