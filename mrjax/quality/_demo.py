@@ -107,15 +107,16 @@ def _figure(path: Path, c1, c2, w1, w2) -> None:
     ax.legend(loc="upper left", fontsize=8)
     ax2 = fig.add_subplot(1, 2, 2)
     for w, col, lab in ((w1, "tab:blue", "robot 1"), (w2, "tab:orange", "robot 2"), (np.vstack([w1, w2]), "k", "MGWS")):
-        pts = w[:, :2]
+        pts = w[:, [1, 3]]  # (f_y, tau_x / lambda)
         hull = ConvexHull(pts)
         v = np.append(hull.vertices, hull.vertices[0])
-        ax2.plot(pts[v, 0], pts[v, 1], color=col, lw=1.5 if lab == "MGWS" else 1.0, label=lab)
+        ax2.plot(pts[v, 0], pts[v, 1], color=col, lw=2.0 if lab == "MGWS" else 1.2,
+                 ls="--" if lab == "MGWS" else "-", label=lab)
     ax2.scatter([0], [0], marker="+", color="red", s=80, label="origin")
-    ax2.set_xlabel("f_x")
-    ax2.set_ylabel("f_y")
+    ax2.set_xlabel("f_y")
+    ax2.set_ylabel("tau_x / lambda")
     ax2.set_aspect("equal")
-    ax2.set_title("wrench spaces, projected on (f_x, f_y)")
+    ax2.set_title("wrench spaces projected on (f_y, tau_x/lambda)")
     ax2.legend(fontsize=8)
     fig.tight_layout()
     import io
