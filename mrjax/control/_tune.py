@@ -22,7 +22,7 @@ from mrjax.control._cases import Case
 from mrjax.control._controller import ControlParams
 from mrjax.control._rollout import Rollout, rollout
 
-__all__ = ["CostWeights", "rollout_cost", "cost_terms", "tune", "grid_search", "TUNED_FIELDS"]
+__all__ = ["CostWeights", "rollout_cost", "cost_terms", "tune", "grid_search", "value_and_grad_log", "TUNED_FIELDS"]
 
 #: Parameters tuned by :func:`tune` (positive; optimised as logarithms).
 TUNED_FIELDS = ("K", "K_R", "H", "beta")
@@ -97,6 +97,15 @@ def _from_theta(theta: dict, base: ControlParams) -> ControlParams:
     return jdc.replace(base, **{f: jnp.exp(theta[f]) for f in TUNED_FIELDS})
 
 
+def _loss_theta(theta, base, case, weights):
+    return rollout_cost(_from_theta(theta, base), case, weights)
+
+
+#: value and gradient of the cost w.r.t. the log-parameters; module-level so that repeated
+#: tuning runs of one case shape share one compilation.
+value_and_grad_log = jax.jit(jax.value_and_grad(_loss_theta))
+
+
 def tune(
     case: Case,
     *,
@@ -125,17 +134,13 @@ def tune(
     weights = weights or CostWeights()
     base = params0 if params0 is not None else case.params
 
-    def loss(theta):
-        return rollout_cost(_from_theta(theta, base), case, weights)
-
-    vg = jax.jit(jax.value_and_grad(loss))
     opt = optax.adam(learning_rate)
     theta = _to_theta(base)
     state = opt.init(theta)
     hist, best, best_theta = [], np.inf, theta
     t0 = time.perf_counter()
     for _ in range(steps):
-        val, g = vg(theta)
+        val, g = value_and_grad_log(theta, base, case, weights)
         val = float(val)
         hist.append(val)
         if np.isfinite(val) and val < best:
@@ -144,6 +149,15 @@ def tune(
         upd, state = opt.update(g, state, theta)
         theta = optax.apply_updates(theta, upd)
     return _from_theta(best_theta, base), {"cost": hist, "best_cost": best, "seconds": time.perf_counter() - t0}
+
+
+@jax.jit
+def _grid_costs(combos, base, case, weights):
+    def one(mult):
+        p = jdc.replace(base, **{f: getattr(base, f) * mult[i] for i, f in enumerate(TUNED_FIELDS)})
+        return rollout_cost(p, case, weights)
+
+    return jax.vmap(one)(combos)
 
 
 def grid_search(case: Case, *, budget: int = 30, weights: CostWeights | None = None, spread: float = 4.0):
@@ -165,12 +179,8 @@ def grid_search(case: Case, *, budget: int = 30, weights: CostWeights | None = N
     idx = np.unique(np.linspace(0, len(combos) - 1, min(budget, len(combos))).round().astype(int))
     combos = jnp.asarray(combos[idx], dtype=base.H.dtype)
 
-    def one(mult):
-        p = jdc.replace(base, **{f: getattr(base, f) * mult[i] for i, f in enumerate(TUNED_FIELDS)})
-        return rollout_cost(p, case, weights)
-
     t0 = time.perf_counter()
-    costs = np.asarray(jax.jit(jax.vmap(one))(combos))
+    costs = np.asarray(_grid_costs(combos, base, case, weights))
     k = int(np.nanargmin(np.where(np.isfinite(costs), costs, np.inf)))
     best = jdc.replace(base, **{f: getattr(base, f) * combos[k, i] for i, f in enumerate(TUNED_FIELDS)})
     return best, {"best_cost": float(costs[k]), "costs": costs.tolist(), "seconds": time.perf_counter() - t0}
