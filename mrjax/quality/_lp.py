@@ -22,11 +22,12 @@ Algorithm: two-phase tableau simplex.
 * Phase 1: rows are sign-flipped so that ``b >= 0`` and one artificial
   variable per row gives the initial basis; the sum of artificials is
   minimised. A positive optimum (above a dtype tolerance) proves
-  infeasibility. Artificials left basic at zero level are then pivoted out on
-  any usable real column; a row where none exists is linearly dependent on
-  the others (redundant) and keeps its artificial, which can never become
-  non-zero (its row has no non-zero real entries).
-* Phase 2 minimises ``c^T x`` from that basis; artificial columns never enter.
+  infeasibility.
+* Phase 2 minimises ``c^T x`` from that basis; artificial columns never
+  enter. Artificials still basic (at zero level) leave on any non-zero entry
+  of an entering column (ratio 0), so they never become positive; one that
+  never leaves sits in a linearly dependent (redundant) row. Both phases run
+  in one ``while_loop`` with the phase as per-problem state.
 * Pricing: Dantzig's most negative reduced cost; after ``degenerate_switch``
   consecutive degenerate pivots the rule switches to Bland's smallest-index
   rule (entering and leaving) until a non-degenerate pivot happens. Cycling
@@ -56,7 +57,6 @@ __all__ = [
     "LP_INFEASIBLE",
     "LP_UNBOUNDED",
     "LP_ITERATION_LIMIT",
-    "LP_NUMERICAL",
     "LPSolution",
     "LPTolerances",
     "lp_tolerances",
@@ -69,7 +69,6 @@ LP_OPTIMAL = 0
 LP_INFEASIBLE = 1
 LP_UNBOUNDED = 2
 LP_ITERATION_LIMIT = 3
-LP_NUMERICAL = 4  # a phase-1 ratio test found no pivot row (cannot happen in exact arithmetic)
 
 
 @jdc.pytree_dataclass
@@ -80,10 +79,10 @@ class LPSolution:
         x: ``(n,)`` primal solution (0 on masked columns; meaningful when optimal).
         objective: ``()`` ``c^T x`` (``+inf`` when infeasible, ``-inf`` when unbounded).
         basis: ``(m,)`` int32 basic column per row; ``n + i`` denotes the
-            artificial variable of row ``i`` (only in redundant rows, or while
-            phase 1 was not finished).
+            artificial variable of row ``i`` (at zero level: in redundant rows,
+            or at a degenerate optimum; or phase 1 did not finish).
         status: ``()`` int32, one of ``LP_OPTIMAL`` (0), ``LP_INFEASIBLE`` (1),
-            ``LP_UNBOUNDED`` (2), ``LP_ITERATION_LIMIT`` (3), ``LP_NUMERICAL`` (4).
+            ``LP_UNBOUNDED`` (2), ``LP_ITERATION_LIMIT`` (3).
         iterations: ``()`` int32 number of pivots (both phases).
         row_sign: ``(m,)`` +-1, the sign applied to each row so that ``b >= 0``
             (the artificial column of row ``i`` is ``row_sign[i] * e_i`` in the
@@ -127,90 +126,96 @@ def lp_tolerances(A, b, c) -> LPTolerances:
 
 
 def _pivot(T, r, j):
-    """Gauss-Jordan pivot of tableau ``T`` on entry (r, j) (fixed shape; safe at a zero pivot)."""
-    p = T[r, j]
-    prow = T[r] / jnp.where(p == 0, 1.0, p)
+    """Gauss-Jordan pivot of tableau ``T`` on entry (r, j), safe at a zero pivot."""
     col = T[:, j]
+    p = col[r]
+    prow = T[r] / jnp.where(p == 0, 1.0, p)
     T = T - col[:, None] * prow[None, :]
-    return T.at[r].set(prow)
+    return jnp.where((jnp.arange(T.shape[0]) == r)[:, None], prow[None, :], T)
 
 
 def _choose_entering(d, eligible, tol_cost, bland):
     """Entering column: most negative reduced cost, or the first negative (Bland)."""
-    n_cols = d.shape[0]
     cand = eligible & (d < -tol_cost)
     has = jnp.any(cand)
     j_dantzig = jnp.argmin(jnp.where(cand, d, jnp.inf))
     j_bland = jnp.argmax(cand)  # first True
     j = jnp.where(bland, j_bland, j_dantzig)
-    return has, jnp.clip(j, 0, n_cols - 1)
+    return has, j
 
 
-def _choose_leaving(col, rhs, basis, tol: LPTolerances, bland):
-    """Ratio test with tie-breaking: largest pivot entry, or smallest basic index (Bland)."""
-    ok = col > tol.pivot
-    ratio = jnp.where(ok, jnp.maximum(rhs, 0.0) / jnp.where(ok, col, 1.0), jnp.inf)
-    rmin = jnp.min(ratio)
-    tie = ok & (ratio <= rmin + tol.ratio)
-    big = jnp.iinfo(jnp.int32).max
-    r_stable = jnp.argmax(jnp.where(tie, col, -jnp.inf))
-    r_bland = jnp.argmin(jnp.where(tie, basis, big))
-    r = jnp.where(bland, r_bland, r_stable)
-    return jnp.any(ok), r, rmin
+def _simplex(T, basis, col_mask, n, tol, max_iter, degenerate_switch):
+    """Both phases in ONE ``while_loop`` (one pivot per iteration; phase is per-problem state).
 
+    Phase 1 (``phase == 1``) minimises the artificial row ``m + 1``. A phase-1
+    candidate column without an admissible pivot entry is a tolerance artefact
+    (the phase-1 objective is bounded below); it is banned until the next
+    pivot. When phase 1 is optimal and feasible, phase 2 minimises row ``m``.
+    Artificials still basic then sit at zero level; the phase-2 ratio test
+    lets such a row leave (ratio 0) on any non-zero entry of the entering
+    column, so they never become positive and leave the basis as soon as
+    possible (a row where none ever leaves is redundant). One loop keeps the
+    compiled program small, and under ``vmap`` every problem moves on to
+    phase 2 as soon as it is ready.
 
-def _simplex_loop(T, basis, eligible, cost_row, tol, it0, max_iter, degenerate_switch):
-    """Run primal simplex pivots on ``T`` minimising the row ``cost_row``.
-
-    Returns (T, basis, status, iterations) with status OPTIMAL (no entering
-    column), UNBOUNDED (no leaving row), or ITERATION_LIMIT.
+    Returns (T, basis, status, iterations).
     """
     m = basis.shape[0]
+    n_cols = T.shape[1] - 1
+    eligible = jnp.concatenate([col_mask, jnp.zeros((m,), bool)])
+    big = jnp.iinfo(jnp.int32).max
 
     def cond(s):
-        return s[2] < 0
+        return s[3] < 0
 
     def body(s):
-        T, basis, status, it, ndeg = s
+        T, basis, phase, status, it, ndeg, banned = s
+        phase1 = phase == 1
         bland = ndeg >= degenerate_switch
-        d = T[cost_row, :-1]
-        has_in, j = _choose_entering(d, eligible, tol.cost, bland)
+        d = jnp.where(phase1, T[m + 1, :-1], T[m, :-1])
+        has_in, j = _choose_entering(d, eligible & ~banned, tol.cost, bland)
         col = T[:m, j]
         rhs = T[:m, -1]
-        has_out, r, theta = _choose_leaving(col, rhs, basis, tol, bland)
+        # ratio test; in phase 2 a basic artificial (zero level) leaves on any non-zero entry
+        art = (basis >= n) & ~phase1
+        ok = (col > tol.pivot) | (art & (jnp.abs(col) > tol.pivot))
+        ratio = jnp.where(art, 0.0, jnp.maximum(rhs, 0.0) / jnp.where(ok, col, 1.0))
+        ratio = jnp.where(ok, ratio, jnp.inf)
+        theta = jnp.min(ratio)
+        tie = ok & (ratio <= theta + tol.ratio)
+        r = jnp.where(bland, jnp.argmin(jnp.where(tie, basis, big)), jnp.argmax(jnp.where(tie, jnp.abs(col), -jnp.inf)))
+        has_out = jnp.any(ok)
+
+        p1_done = phase1 & ~has_in
+        infeas = p1_done & (-T[m + 1, -1] > tol.feas)
+        to_phase2 = p1_done & ~infeas
+        spurious = phase1 & has_in & ~has_out
         do = has_in & has_out & (it < max_iter)
-        T_new = _pivot(T, r, j)
-        T = jnp.where(do, T_new, T)
-        basis = jnp.where(do, basis.at[r].set(j.astype(basis.dtype)), basis)
+        T = jnp.where(do, _pivot(T, r, j), T)
+        basis = jnp.where(do & (jnp.arange(m) == r), j.astype(basis.dtype), basis)
+        banned = jnp.where(do | to_phase2, False, banned | (spurious & (jnp.arange(n_cols) == j)))
         status = jnp.where(
-            ~has_in,
-            LP_OPTIMAL,
-            jnp.where(~has_out, LP_UNBOUNDED, jnp.where(it >= max_iter, LP_ITERATION_LIMIT, -1)),
+            infeas,
+            LP_INFEASIBLE,
+            jnp.where(
+                ~phase1 & ~has_in,
+                LP_OPTIMAL,
+                jnp.where(
+                    ~phase1 & has_in & ~has_out,
+                    LP_UNBOUNDED,
+                    jnp.where(it >= max_iter, LP_ITERATION_LIMIT, -1),
+                ),
+            ),
         ).astype(jnp.int32)
         degenerate = theta <= tol.ratio
-        ndeg = jnp.where(do & degenerate, ndeg + 1, 0)
-        it = it + do.astype(jnp.int32)
-        return T, basis, status, it, ndeg
+        ndeg = jnp.where(do, jnp.where(degenerate, ndeg + 1, 0), jnp.where(to_phase2, 0, ndeg))
+        phase = jnp.where(to_phase2, 2, phase)
+        it = it + (do | spurious).astype(jnp.int32)
+        return T, basis, phase, status, it, ndeg, banned
 
-    s0 = (T, basis, jnp.int32(-1), it0, jnp.int32(0))
-    T, basis, status, it, _ = lax.while_loop(cond, body, s0)
+    s0 = (T, basis, jnp.int32(1), jnp.int32(-1), jnp.int32(0), jnp.int32(0), jnp.zeros((n_cols,), bool))
+    T, basis, _, status, it, _, _ = lax.while_loop(cond, body, s0)
     return T, basis, status, it
-
-
-def _drive_out_artificials(T, basis, real_ok, n, tol):
-    """Pivot basic artificials (at zero level after phase 1) out on usable real columns."""
-    m = basis.shape[0]
-
-    def body(i, s):
-        T, basis = s
-        rowvals = jnp.where(real_ok, jnp.abs(T[i, :n]), 0.0)
-        j = jnp.argmax(rowvals)
-        do = (basis[i] >= n) & (rowvals[j] > tol.pivot)
-        T = jnp.where(do, _pivot(T, i, j), T)
-        basis = jnp.where(do, basis.at[i].set(j.astype(basis.dtype)), basis)
-        return T, basis
-
-    return lax.fori_loop(0, m, body, (T, basis))
 
 
 def solve_lp(
@@ -266,21 +271,7 @@ def solve_lp(
     row1 = jnp.concatenate([-jnp.sum(As, axis=0), jnp.zeros((m,), dtype), -jnp.sum(bs, keepdims=True)])[None, :]
     T = jnp.concatenate([top, row2, row1], axis=0)
     basis = jnp.arange(n, n + m, dtype=jnp.int32)
-    eligible = jnp.concatenate([col_mask, jnp.zeros((m,), bool)])
-
-    # Phase 1.
-    T, basis, st1, it = _simplex_loop(T, basis, eligible, m + 1, tol, jnp.int32(0), max_iter, degenerate_switch)
-    infeas = -T[m + 1, -1] > tol.feas
-    # Phase-1 "unbounded" cannot happen in exact arithmetic (objective >= 0).
-    phase1_bad = jnp.where(st1 == LP_UNBOUNDED, LP_NUMERICAL, st1)
-    T, basis = _drive_out_artificials(T, basis, col_mask, n, tol)
-    # Phase 2 (skipped in effect when phase 1 failed: the loop then starts at the cap).
-    it_start = jnp.where((st1 == LP_OPTIMAL) & ~infeas, it, jnp.int32(max_iter) + 1)
-    T, basis, st2, it2 = _simplex_loop(T, basis, eligible, m, tol, it_start, max_iter, degenerate_switch)
-    status = jnp.where(
-        st1 != LP_OPTIMAL, phase1_bad, jnp.where(infeas, LP_INFEASIBLE, st2)
-    ).astype(jnp.int32)
-    iterations = jnp.where((st1 == LP_OPTIMAL) & ~infeas, it2, it)
+    T, basis, status, iterations = _simplex(T, basis, col_mask, n, tol, max_iter, degenerate_switch)
 
     xb = jnp.maximum(T[:m, -1], 0.0)
     x = jnp.zeros((n + m,), dtype).at[basis].set(xb)[:n]
