@@ -3,13 +3,12 @@
 from __future__ import annotations
 
 import dataclasses
-import xml.etree.ElementTree as ET
 
 import numpy as np
 import trimesh
 
 from mrjax.planning._hypotheses import Hypotheses
-from mrjax.sim._scene import hand_elements
+from mrjax.sim._collide import c_hands_collide, two_hand_model  # noqa: F401  (re-exported for the tests)
 
 
 @dataclasses.dataclass
@@ -74,50 +73,3 @@ def random_hypotheses(hand, n, *, radius=0.2, seed=0, offset=0.0):
     return Hypotheses(poses=np.array(poses), preshape=pre, approach=np.array(app), embodiment=hand.name)
 
 
-def two_hand_model(hand_a, hand_b):
-    """MuJoCo C scene with hand A static at the origin and hand B on a free joint; A-B pairs only, margin 0."""
-    import mujoco
-
-    da, pa = hand_elements(hand_a, prefix="a_")
-    db, pb = hand_elements(hand_b, prefix="b_")
-    for el in db.iter("geom"):
-        el.set("contype", "0")
-        el.set("conaffinity", "1")
-    for d in (da, db):
-        for el in d.iter("geom"):
-            el.set("margin", "0")
-    root = ET.Element("mujoco")
-    ET.SubElement(root, "compiler", angle="radian")
-    dflt = ET.SubElement(root, "default")
-    dflt.extend(list(da) + list(db))
-    wb = ET.SubElement(root, "worldbody")
-    wb.append(pa)
-    ET.SubElement(pb, "freejoint", name="b_free")
-    pb.insert(0, pb[-1])
-    pb.remove(pb[-1])
-    wb.append(pb)
-    return mujoco.MjModel.from_xml_string(ET.tostring(root, encoding="unicode"))
-
-
-def c_hands_collide(m, hand_a, pose_a, q_a, hand_b, pose_b, q_b):
-    """MuJoCo C: do hand A (pose_a, q_a) and hand B intersect? Poses are T_obj_palm (7,)."""
-    import mujoco
-
-    d = mujoco.MjData(m)
-    # express B relative to A's palm (A sits at the origin)
-    Ra = np.zeros(9)
-    mujoco.mju_quat2Mat(Ra, pose_a[3:])
-    Ra = Ra.reshape(3, 3)
-    qa_inv = np.array([pose_a[3], -pose_a[4], -pose_a[5], -pose_a[6]])
-    p = Ra.T @ (pose_b[:3] - pose_a[:3])
-    qrel = np.zeros(4)
-    mujoco.mju_mulQuat(qrel, qa_inv, pose_b[3:])
-    adr = m.jnt_qposadr[m.joint("b_free").id]
-    d.qpos[adr : adr + 3] = p
-    d.qpos[adr + 3 : adr + 7] = qrel
-    for h, pre, q in ((hand_a, "a_", q_a), (hand_b, "b_", q_b)):
-        for n, v in zip(h.joint_names, q):
-            d.qpos[m.jnt_qposadr[m.joint(pre + n).id]] = v
-    mujoco.mj_kinematics(m, d)
-    mujoco.mj_collision(m, d)
-    return bool(any(d.contact.dist[i] < 0 for i in range(d.ncon)))

@@ -3,9 +3,22 @@
 - :func:`close_hands`: hypotheses -> :class:`GraspSet` (approach until contact,
   then GraspIt!-style auto-grasp), batched in MJX or serial/multiprocess in MuJoCo C.
 - :class:`CloseConfig`: step counts and tolerances of the closing search.
+- :func:`hand_collisions` / :func:`hand_gaps`: ``(Ga, Gb)`` hand-hand
+  intersection of every pair of closed grasps of two hands (Fig. 5.6).
 """
 
 from mrjax.sim._close import CloseConfig, close_hands, make_scene, n_collision_calls
+from mrjax.sim._collide import HandGeometry, hand_collisions, hand_gaps, hand_geometry
 from mrjax.sim._graspset import GraspSet
 
-__all__ = ["CloseConfig", "GraspSet", "close_hands", "make_scene", "n_collision_calls"]
+__all__ = [
+    "CloseConfig",
+    "GraspSet",
+    "HandGeometry",
+    "close_hands",
+    "hand_collisions",
+    "hand_gaps",
+    "hand_geometry",
+    "make_scene",
+    "n_collision_calls",
+]

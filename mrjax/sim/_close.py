@@ -384,8 +384,11 @@ def _mjx_collide(sc: Scene, mx, d0, p_palm_obj, quat_palm_obj, q):
 
     a = sc.obj_qadr
     qpos = d0.qpos.at[a : a + 3].set(p_palm_obj).at[a + 3 : a + 7].set(quat_palm_obj).at[sc.qadr].set(q)
-    d = mjx.kinematics(mx, d0.replace(qpos=qpos))
-    d = mjx.collision(mx, d)
+    # MJX relies on implicit rank promotion internally; allow it locally (a
+    # scoped context, not a global config change) so strict user settings work.
+    with jax.numpy_rank_promotion("allow"):
+        d = mjx.kinematics(mx, d0.replace(qpos=qpos))
+        d = mjx.collision(mx, d)
     c = d._impl.contact
     g1, g2 = c.geom[:, 0], c.geom[:, 1]
     is_hand = jnp.asarray(sc.is_hand)

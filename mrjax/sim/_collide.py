@@ -17,8 +17,9 @@ The smallest of these "gaps" over all geom pairs is < 0 exactly when the
 hands intersect. A generic collider (MJX or MuJoCo C on a two-hand scene)
 would do the same work per pair with a scene rebuilt per pair; MuJoCo C
 serves as the reference in the tests. Hand geoms at the closed grasps come
-from MJX kinematics of the hand alone (palm at the origin), moved to the
-object frame by the grasp's palm pose.
+from forward kinematics of the hand alone (palm at the origin; MuJoCo's
+hinge-tree kinematics unrolled in JAX, tested against MuJoCo C), moved to
+the object frame by the grasp's palm pose.
 """
 
 from __future__ import annotations
@@ -85,6 +86,62 @@ def _quat_mat(q):
     )
 
 
+def _axis_angle(axis, angle):
+    """Rotation matrix about the unit ``axis`` (3,) by ``angle`` (Rodrigues)."""
+    K = jnp.array([[0.0, -axis[2], axis[1]], [axis[2], 0.0, -axis[0]], [-axis[1], axis[0], 0.0]], dtype=angle.dtype)
+    return jnp.eye(3, dtype=angle.dtype) + jnp.sin(angle) * K + (1 - jnp.cos(angle)) * (K @ K)
+
+
+def _hand_fk(m, hand, q):
+    """Geom poses ``(G, ngeom, 3)``, ``(G, ngeom, 3, 3)`` of the hand alone (palm at the origin) at joints ``q (G, J)``.
+
+    MuJoCo's forward kinematics for a tree of hinge joints, unrolled over the
+    (static, small) body tree and vmapped over grasps; hand-written instead of
+    ``mjx.kinematics`` because it compiles in a fraction of the time.
+    """
+    key = (hand.name, np.dtype(q.dtype).name)
+    if key not in _FK:
+        _FK[key] = jax.jit(jax.vmap(_fk_one(m, hand, q.dtype)))
+    return _FK[key](q)
+
+
+_FK: dict = {}
+
+
+def _fk_one(m, hand, dt):
+    qidx = {int(m.joint(n).id): k for k, n in enumerate(hand.joint_names)}
+    mats = lambda qs: np.stack([np.array(_np_quat_mat(x)) for x in qs])  # noqa: E731
+    body_R = jnp.asarray(mats(m.body_quat), dt)
+    geom_R = jnp.asarray(mats(m.geom_quat), dt)
+
+    def one(qg):
+        pos = [jnp.zeros(3, dt)]
+        rot = [jnp.eye(3, dtype=dt)]
+        for b in range(1, m.nbody):
+            par = int(m.body_parentid[b])
+            p = pos[par] + rot[par] @ jnp.asarray(m.body_pos[b], dt)
+            R = rot[par] @ body_R[b]
+            for j in range(m.body_jntadr[b], m.body_jntadr[b] + m.body_jntnum[b]):
+                jp = jnp.asarray(m.jnt_pos[j], dt)
+                anchor = p + R @ jp
+                R = R @ _axis_angle(jnp.asarray(m.jnt_axis[j], dt), qg[qidx[j]] - m.qpos0[m.jnt_qposadr[j]])
+                p = anchor - R @ jp
+            pos.append(p)
+            rot.append(R)
+        gp = jnp.stack([pos[m.geom_bodyid[g]] + rot[m.geom_bodyid[g]] @ jnp.asarray(m.geom_pos[g], dt) for g in range(m.ngeom)])
+        gR = jnp.stack([rot[m.geom_bodyid[g]] @ geom_R[g] for g in range(m.ngeom)])
+        return gp, gR
+
+    return one
+
+
+def _np_quat_mat(q):
+    w, x, y, z = q
+    return [[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]]
+
+
 def hand_geometry(hand, grasps: GraspSet) -> HandGeometry:
     """Capsules and boxes of ``hand`` at every closed grasp, in the object frame.
 
@@ -93,7 +150,6 @@ def hand_geometry(hand, grasps: GraspSet) -> HandGeometry:
         grasps: closed grasps (``poses (G, 7)``, ``joints (G, J)``).
     """
     import mujoco
-    from mujoco import mjx
 
     m = _hand_model(hand)
     dt = jnp.asarray(grasps.poses).dtype
@@ -101,15 +157,7 @@ def hand_geometry(hand, grasps: GraspSet) -> HandGeometry:
     boxes = [g for g in range(m.ngeom) if m.geom_type[g] == mujoco.mjtGeom.mjGEOM_BOX]
     if len(caps) + len(boxes) != m.ngeom:
         raise InputError(f"hand: {hand.name} has geoms other than capsules and boxes")
-    mx = mjx.put_model(m, impl="jax")
-    d0 = mjx.make_data(mx, impl="jax")
-    qadr = np.array([m.jnt_qposadr[m.joint(n).id] for n in hand.joint_names])
-
-    def one(q):
-        d = mjx.kinematics(mx, d0.replace(qpos=d0.qpos.at[qadr].set(q.astype(d0.qpos.dtype))))
-        return d.geom_xpos, d.geom_xmat
-
-    xpos, xmat = jax.vmap(one)(jnp.asarray(grasps.joints))
+    xpos, xmat = _hand_fk(m, hand, jnp.asarray(grasps.joints, dt))
     xpos, xmat = xpos.astype(dt), xmat.astype(dt)
     R = _quat_mat(jnp.asarray(grasps.poses)[:, 3:7] / jnp.linalg.norm(jnp.asarray(grasps.poses)[:, 3:7], axis=-1, keepdims=True))
     t = jnp.asarray(grasps.poses)[:, :3]
@@ -117,7 +165,7 @@ def hand_geometry(hand, grasps: GraspSet) -> HandGeometry:
     mat = jnp.einsum("gij,gnjk->gnik", R, xmat)
     ci, bi = np.array(caps, int), np.array(boxes, int)
     half = jnp.asarray(m.geom_size[ci, 1], dt)
-    axis = mat[:, ci, :, 2]
+    axis = mat[:, ci][..., 2]
     return HandGeometry(
         cap_a=pos[:, ci] - half[None, :, None] * axis,
         cap_b=pos[:, ci] + half[None, :, None] * axis,
@@ -244,3 +292,55 @@ def hand_collisions(hand_a, grasps_a: GraspSet, hand_b, grasps_b: GraspSet, obj=
     [[True, False], [False, True]]
     """
     return hand_gaps(hand_a, grasps_a, hand_b, grasps_b, obj) < 0
+
+
+# MuJoCo C reference (tests, benchmark baseline): one two-hand scene, one pair at a time.
+
+
+def two_hand_model(hand_a, hand_b):
+    """MuJoCo C scene (the reference for :func:`hand_collisions`) with hand A static at the origin and hand B on a free joint; A-B pairs only, margin 0."""
+    import mujoco
+
+    da, pa = hand_elements(hand_a, prefix="a_")
+    db, pb = hand_elements(hand_b, prefix="b_")
+    for el in db.iter("geom"):
+        el.set("contype", "0")
+        el.set("conaffinity", "1")
+    for d in (da, db):
+        for el in d.iter("geom"):
+            el.set("margin", "0")
+    root = ET.Element("mujoco")
+    ET.SubElement(root, "compiler", angle="radian")
+    dflt = ET.SubElement(root, "default")
+    dflt.extend(list(da) + list(db))
+    wb = ET.SubElement(root, "worldbody")
+    wb.append(pa)
+    ET.SubElement(pb, "freejoint", name="b_free")
+    pb.insert(0, pb[-1])
+    pb.remove(pb[-1])
+    wb.append(pb)
+    return mujoco.MjModel.from_xml_string(ET.tostring(root, encoding="unicode"))
+
+
+def c_hands_collide(m, hand_a, pose_a, q_a, hand_b, pose_b, q_b):
+    """MuJoCo C: do hand A (pose_a, q_a) and hand B intersect? Poses are T_obj_palm (7,)."""
+    import mujoco
+
+    d = mujoco.MjData(m)
+    # express B relative to A's palm (A sits at the origin)
+    Ra = np.zeros(9)
+    mujoco.mju_quat2Mat(Ra, pose_a[3:])
+    Ra = Ra.reshape(3, 3)
+    qa_inv = np.array([pose_a[3], -pose_a[4], -pose_a[5], -pose_a[6]])
+    p = Ra.T @ (pose_b[:3] - pose_a[:3])
+    qrel = np.zeros(4)
+    mujoco.mju_mulQuat(qrel, qa_inv, pose_b[3:])
+    adr = m.jnt_qposadr[m.joint("b_free").id]
+    d.qpos[adr : adr + 3] = p
+    d.qpos[adr + 3 : adr + 7] = qrel
+    for h, pre, q in ((hand_a, "a_", q_a), (hand_b, "b_", q_b)):
+        for n, v in zip(h.joint_names, q):
+            d.qpos[m.jnt_qposadr[m.joint(pre + n).id]] = v
+    mujoco.mj_kinematics(m, d)
+    mujoco.mj_collision(m, d)
+    return bool(any(d.contact.dist[i] < 0 for i in range(d.ncon)))

@@ -17,8 +17,9 @@ every primitive is a sphere or a box (MJX has no box-cylinder collider, and a
 palm is a box) and their union's bounds match the object mesh's bounds within
 1 mm, otherwise convex parts.
 
-Primitive convention accepted here (MuJoCo's): ``("box", half_extents (3,),
-T)``, ``("sphere", (radius,), T)``, ``("cylinder", (radius, half_height), T)``
+Primitives: ``mrjax.models`` ``Primitive`` objects (``kind``, ``params`` with
+full ``extents`` / ``radius`` and ``height``, ``T_obj_prim``), or tuples in
+MuJoCo's convention: ``("box", half_extents (3,), T)``, ``("sphere", (radius,), T)``, ``("cylinder", (radius, half_height), T)``
 with the cylinder axis along the primitive frame's z; ``T = T_obj_prim``
 (4, 4).
 
@@ -55,7 +56,16 @@ def _primitive_geoms(obj) -> list[dict] | None:
     prims = getattr(obj, "primitives", None) or []
     out = []
     for prim in prims:
-        kind, params, T = prim[0], np.asarray(prim[1], dtype=float).ravel(), np.asarray(prim[2], dtype=float)
+        if hasattr(prim, "kind"):  # mrjax.models Primitive: full extents / radius + height
+            kind, pd, T = prim.kind, prim.params, np.asarray(prim.T_obj_prim, dtype=float)
+            if kind == "box":
+                params = np.asarray(pd["extents"], dtype=float).ravel() / 2
+            elif kind == "cylinder":
+                params = np.array([pd["radius"], pd["height"] / 2], dtype=float)
+            else:
+                params = np.array([pd["radius"]], dtype=float)
+        else:
+            kind, params, T = prim[0], np.asarray(prim[1], dtype=float).ravel(), np.asarray(prim[2], dtype=float)
         if T.shape != (4, 4):
             raise InputError(f"obj.primitives: expected T_obj_prim of shape (4, 4), got {T.shape}")
         kind = str(kind).lower()
