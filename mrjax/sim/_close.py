@@ -31,13 +31,24 @@ geometric auto-grasp GraspIt! computes, it costs a fixed number of
 kinematics + collision calls per stage (no solver, no stiff contact
 transients), and MJX and MuJoCo C take exactly the same decisions.
 
-Contacts are then read from the final collision call: hand-object pairs with
-signed distance ``dist <= contact_tol``; the normal (MuJoCo's ``frame[0]``,
+Contacts. Each hand geom's contacts are taken from the last trial that was
+rejected while that geom was moving (the touching configuration approached
+from the penetrating side, at most one final bracket deep): MJX's
+capsule/box-convex colliders are penetration-only and give no reliable
+distance for separated pairs, and the search itself only uses signs, so both
+back ends report exactly the pairs that stopped a link. Pairs with signed
+distance ``dist <= contact_tol`` are kept; the normal (MuJoCo's ``frame[0]``,
 from geom 1 to geom 2) is oriented into the object; the point is moved from
 MuJoCo's mid-point onto the object surface (``pos + dist/2 * n_in``); points
-closer than ``dedupe_tol`` on the same link are merged; the rest is packed into
-``n_contacts`` slots with a mask, in the object (COM) frame, with the hand's
-friction.
+closer than ``dedupe_tol`` on the same link are merged; the rest is packed
+into ``n_contacts`` slots with a mask, in the object (COM) frame, with the
+hand's friction. The contact positions come from configurations within the
+final bracket (~1e-6 m / 3e-5 rad) of the reported joints.
+
+Defaults (:class:`CloseConfig`): 16 coarse approach steps, 20 closing steps
+over a proximal range, 8 over a distal range, 14 halvings each: 1 + 44 + 48
++ 36 = 129 kinematics + collision calls per closing, no time step (there is
+no dynamics).
 
 Implementation choice: MJX's JAX implementation (``mujoco.mjx`` with
 ``impl="jax"``). The Warp implementation needs warp-lang / mujoco-warp wheels
@@ -163,7 +174,7 @@ def _quat_to_mat(xp, q):
 
 
 def _schedule(cfg: CloseConfig) -> tuple[int, int, int, int]:
-    """Iteration boundaries of the phases: start | approach | stage A | stage B | final."""
+    """Iteration boundaries of the phases: start | approach | stage A | stage B."""
     n_app = cfg.n_approach + 2 * cfg.n_refine
     n_a = cfg.n_close + 2 * cfg.n_refine
     n_b = cfg.n_break + 2 * cfg.n_refine
@@ -176,7 +187,7 @@ def _schedule(cfg: CloseConfig) -> tuple[int, int, int, int]:
 
 def n_collision_calls(cfg: CloseConfig) -> int:
     """Collision calls per closing (each is one kinematics + collision of the scene)."""
-    return _schedule(cfg)[3] + 1  # the last one is the final contact query
+    return _schedule(cfg)[3]
 
 
 def _close_one(xp, loop, collide, sc: Scene, cfg: CloseConfig, hand_arrays, pose, preshape, approach):
@@ -184,9 +195,9 @@ def _close_one(xp, loop, collide, sc: Scene, cfg: CloseConfig, hand_arrays, pose
 
     ``collide(p_palm_obj, quat_palm_obj, q) -> (dist, pos, n_in, hand_geom, pair)``
     is called exactly ``n_collision_calls(cfg)`` times inside one loop whose
-    iteration index selects the phase (start, approach, stage A, stage B,
-    final); each search is the step-halving march of the module docstring, so
-    the loop body holds one collision call (one compiled copy under jit).
+    iteration index selects the phase (start, approach, stage A, stage B);
+    each search is the step-halving march of the module docstring, so the
+    loop body holds the only collision call (one compiled copy under jit).
 
     Returns (pose_final (7,), q_final (J,), points (C,3), normals (C,3), mask (C,), ok ()).
     """
@@ -538,6 +549,7 @@ def close_hands(
         dtype = jnp.result_type(hyps.poses.dtype, hyps.approach.dtype)
         if not jnp.issubdtype(dtype, jnp.floating):
             dtype = jnp.result_type(float)
+        dtype = jax.dtypes.canonicalize_dtype(dtype)  # float32 unless x64 is enabled
         fn, mx, d0 = _mjx_kernel(sc, cfg, dtype)
         size = min(chunk, max(G, 1))
         outs = []
