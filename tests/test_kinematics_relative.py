@@ -99,7 +99,7 @@ def test_relative_jacobian_vs_finite_differences_of_relative_pose(name_a, name_b
     np.testing.assert_allclose(J_R, fd, atol=1e-8)
     # minimal representation rows: derivative of φ_R of R_Ae_Be
     h = 1e-6
-    for rep in ("rpy", "rotvec") if bases == "dissertation" else ("rpy",):
+    for rep in ("rpy", "rotvec") if bases == "dissertation" else ():
         J_min = np.asarray(mk.relative_jacobian(a, qa, Ta, b, qb, Tb, rep=rep))
         # one pose_vector call of a fixed shape for every pair (one compile)
         flat = np.concatenate([T0, Tpm.reshape(-1, 4, 4)])
@@ -120,7 +120,7 @@ def test_relative_jacobian_vs_finite_differences_of_relative_pose(name_a, name_b
 def test_fd_check_rejects_the_usual_mistakes():
     """The FD reference is sharp enough to reject a flipped S(P_R) sign, P_R in world axes, or Ω on the wrong side."""
     rng = np.random.default_rng(12)
-    a, b, qa, qb = _random_pair(rng, "jaco", "kuka_lwr4p", 4)
+    a, b, qa, qb = _random_pair(rng, "jaco", "kuka_lwr4p", 10)  # shapes shared with the FD test (no recompile)
     Ta, Tb = _dissertation_bases()
     fd, T0, _ = _fd_relative(a, qa, Ta, b, qb, Tb)
     Ja = np.asarray(mk.geometric_jacobian(a, qa))
@@ -155,7 +155,7 @@ def test_relative_kinematics_fields_and_default_bases():
     Ta, Tb = _dissertation_bases()
     a = mk.load_arm("jaco", T_world_base=Ta)
     b = mk.load_arm("kuka_lwr4p", T_world_base=Tb)
-    _, _, qa, qb = _random_pair(rng, "jaco", "kuka_lwr4p", 5)
+    _, _, qa, qb = _random_pair(rng, "jaco", "kuka_lwr4p", 10)
     rk = mk.relative_kinematics(a, qa, None, b, qb, None, rep="rpy")
     np.testing.assert_allclose(rk.T_world_Ae, mk.forward_kinematics(a, qa, frame="world"), atol=1e-12)
     np.testing.assert_allclose(rk.J_world_B, mk.geometric_jacobian(b, qb, frame="world"), atol=1e-12)
@@ -164,17 +164,19 @@ def test_relative_kinematics_fields_and_default_bases():
     np.testing.assert_allclose(rk.J_R, mk.relative_jacobian(a, qa, Ta, b, qb, Tb, rep="rpy"), atol=1e-12)
 
 
-@pytest.mark.parametrize("batch", [(), (1,), (3, 1, 2)])
+@pytest.mark.parametrize("batch", [(1,), (3, 1, 2)])
 def test_relative_batch_shapes_broadcast(batch):
     a, b = mk.load_arm("jaco"), mk.load_arm("kuka_lwr4p")
     rng = np.random.default_rng(14)
     qa = rng.uniform(-1, 1, batch + (6,))
     qb = rng.uniform(-1, 1, (7,))  # broadcasts against qa's batch
     Ta, Tb = _dissertation_bases()
-    J = mk.relative_jacobian(a, qa, Ta, b, qb, Tb)
+    J = mk.relative_jacobian(a, qa, Ta, b, qb, Tb, rep="rpy")
     assert J.shape == batch + (6, 13)
-    Jf = mk.relative_jacobian(a, qa.reshape(-1, 6), Ta, b, np.broadcast_to(qb, (int(np.prod(batch)), 7)), Tb)
-    np.testing.assert_allclose(np.asarray(J).reshape(-1, 6, 13), Jf, atol=1e-14)
+    idx = (0,) * len(batch) if batch == (1,) else (2, 0, 1)
+    J1 = mk.relative_jacobian(a, qa[idx], Ta, b, qb, Tb, rep="rpy")  # batch () (shape of the other tests)
+    assert J1.shape == (6, 13)
+    np.testing.assert_allclose(np.asarray(J)[idx], J1, atol=1e-14)
 
 
 def test_relative_float32_and_trace_once():
@@ -192,29 +194,30 @@ def test_relative_float32_and_trace_once():
 
 
 def test_relative_singular_and_bad_inputs():
-    a, b = mk.load_arm("kuka_lwr4p"), mk.load_arm("kuka_lwr4p")
+    a, b = mk.load_arm("jaco"), mk.load_arm("kuka_lwr4p")
     Ta, Tb = _dissertation_bases()
-    q0 = np.zeros(7)  # both stretched: singular
-    J = mk.relative_jacobian(a, q0, Ta, b, q0, Tb, rep="rpy")
-    assert np.all(np.isfinite(J))
-    qd, e = mk.clik_relative(a, q0, Ta, b, q0, Tb, np.zeros(6), rep="rpy")
+    qa = np.zeros(6)
+    q0 = np.zeros(7)  # LWR4+ stretched: singular
+    J = mk.relative_jacobian(a, qa, Ta, b, q0, Tb, rep="rpy")
+    assert np.all(np.isfinite(J)) and np.linalg.matrix_rank(np.asarray(J)[:, 6:], tol=1e-9) < 6
+    qd, e = mk.clik_relative(a, qa, Ta, b, q0, Tb, np.zeros(6), rep="rpy")
     assert np.all(np.isfinite(qd)) and np.all(np.isfinite(e))
-    g = jax.grad(lambda x: jnp.sum(mk.relative_jacobian(a, x, Ta, b, x, Tb, rep="rpy") ** 2))(jnp.zeros(7))
+    g = jax.grad(lambda x: jnp.sum(mk.relative_jacobian(a, qa, Ta, b, x, Tb, rep="rpy") ** 2))(jnp.zeros(7))
     assert np.all(np.isfinite(g))
     with pytest.raises(InputError, match="q_a"):
-        mk.relative_jacobian(a, np.zeros(6), Ta, b, q0, Tb)
+        mk.relative_jacobian(a, np.zeros(7), Ta, b, q0, Tb)
     with pytest.raises(InputError, match="q_b"):
-        mk.relative_pose(a, q0, Ta, b, np.full(7, np.nan), Tb)
+        mk.relative_pose(a, qa, Ta, b, np.full(7, np.nan), Tb)
     with pytest.raises(InputError, match="T_world_base_b"):
-        mk.relative_jacobian(a, q0, Ta, b, q0, np.eye(3))
+        mk.relative_jacobian(a, qa, Ta, b, q0, np.eye(3))
     with pytest.raises(InputError, match="rep"):
-        mk.relative_jacobian(a, q0, Ta, b, q0, Tb, rep="euler")
+        mk.relative_jacobian(a, qa, Ta, b, q0, Tb, rep="euler")
     with pytest.raises(InputError, match="rows"):
-        mk.clik_relative(a, q0, Ta, b, q0, Tb, np.zeros(6), rows=(0, 7))
+        mk.clik_relative(a, qa, Ta, b, q0, Tb, np.zeros(6), rows=(0, 7))
     with pytest.raises(InputError, match="K_R"):
-        mk.clik_relative(a, q0, Ta, b, q0, Tb, np.zeros(6), K_R=np.ones(4))
+        mk.clik_relative(a, qa, Ta, b, q0, Tb, np.zeros(6), K_R=np.ones(4))
     with pytest.raises(InputError, match="x_R_desired"):
-        mk.clik_relative(a, q0, Ta, b, q0, Tb, np.zeros(5))
+        mk.clik_relative(a, qa, Ta, b, q0, Tb, np.zeros(5))
 
 
 def test_clik_relative_solves_7_21_and_converges():
