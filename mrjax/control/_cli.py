@@ -1,0 +1,106 @@
+"""``mrjax control case I|II|III|A|B|C|D`` and ``mrjax control tune``: Ch. 8 reproductions and gain tuning."""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+
+def register(subparsers) -> None:
+    p = subparsers.add_parser("control", help="cooperative controller with joint-limit avoidance (Ch. 8)")
+    sub = p.add_subparsers(dest="control_command", metavar="SUBCOMMAND")
+    c = sub.add_parser("case", help="run a Ch. 8.3 (I, II, III) or Ch. 8.4 (A-D) case; write metrics and figures")
+    c.add_argument("name", choices=["I", "II", "III", "A", "B", "C", "D"])
+    c.add_argument("--out", default="control_out", help="output folder (metrics.json and PNGs)")
+    c.add_argument("--hierarchy", default="strict", choices=["strict", "additive"])
+    c.add_argument("--x64", action="store_true", help="run in float64")
+    c.add_argument("--no-plots", action="store_true")
+    c.set_defaults(func=_case)
+    t = sub.add_parser("tune", help="tune K, K_R, H, beta by gradient descent vs a grid search on the same budget")
+    t.add_argument("--case", default="I", choices=["I", "II", "III", "A", "B", "C", "D"])
+    t.add_argument("--steps", type=int, default=20, help="optimiser iterations = rollouts (also the grid's budget)")
+    t.add_argument("--duration", type=float, default=20.0, help="seconds of the case to roll out")
+    t.add_argument("--dt", type=float, default=0.05)
+    t.add_argument("--out", default="control_out")
+    t.add_argument("--x64", action="store_true")
+    t.set_defaults(func=_tune)
+    p.set_defaults(func=lambda a: p.print_help() or 2)
+
+
+def _build(name, **kw):
+    from mrjax import control as mc
+
+    if name in mc.PLANAR_CASES:
+        return mc.planar_case(name, **kw)
+    kw.pop("duration", None)
+    return mc.dual_arm_case(name, **kw)
+
+
+def _case(args: argparse.Namespace) -> int:
+    import jax
+
+    if args.x64:
+        jax.config.update("jax_enable_x64", True)
+    from mrjax._io import atomic_write_json
+    from mrjax import control as mc
+    from mrjax.control._report import case_metrics, plot_dual, plot_planar, run_case
+
+    out = Path(args.out)
+    name = args.name
+    planar = name in mc.PLANAR_CASES
+    kw = {"hierarchy": args.hierarchy}
+    runs, metrics = {}, {}
+    case = _build(name, **kw)
+    runs["with avoidance"] = run_case(case)
+    metrics["with avoidance"] = case_metrics(case, runs["with avoidance"])
+    runs["without avoidance"] = run_case(case, avoidance=False)
+    metrics["without avoidance"] = case_metrics(case, runs["without avoidance"])
+    if planar and name == "III":
+        cured = mc.planar_case("III", rule="coupled", **kw)
+        runs["cured (I_AB)"] = run_case(cured)
+        metrics["cured (I_AB)"] = case_metrics(cured, runs["cured (I_AB)"])
+    binary = _build(name, activation="binary", **kw)
+    rb = run_case(binary)
+    metrics["binary baseline"] = case_metrics(binary, rb)
+    if planar:
+        runs["binary baseline"] = rb
+    files = []
+    if not args.no_plots:
+        files = [str(p) for p in (plot_planar if planar else plot_dual)(case, runs, out)]
+    metrics["figures"] = files
+    atomic_write_json(out / f"case_{name}_metrics.json", metrics)
+    print(json.dumps(metrics, indent=2))
+    return 0
+
+
+def _tune(args: argparse.Namespace) -> int:
+    import jax
+
+    if args.x64:
+        jax.config.update("jax_enable_x64", True)
+    import numpy as np
+
+    from mrjax._io import atomic_write_json
+    from mrjax import control as mc
+
+    name = args.case
+    if name in mc.PLANAR_CASES:
+        case = mc.planar_case(name, dt=args.dt, duration=args.duration)
+    else:
+        case = mc.dual_arm_case(name, dt=args.dt, period=args.duration)
+    c0 = float(jax.jit(lambda p: mc.rollout_cost(p, case))(case.params))
+    p_t, h_t = mc.tune(case, steps=args.steps)
+    p_g, h_g = mc.grid_search(case, budget=args.steps)
+    res = {
+        "case": name,
+        "rollouts_each": args.steps,
+        "initial_cost": c0,
+        "gradient": {"best_cost": h_t["best_cost"], "seconds": h_t["seconds"], "history": h_t["cost"]},
+        "grid": {"best_cost": h_g["best_cost"], "seconds": h_g["seconds"]},
+        "tuned_params": {f: np.asarray(getattr(p_t, f)).tolist() for f in ("K", "K_R", "H", "beta")},
+        "grid_params": {f: np.asarray(getattr(p_g, f)).tolist() for f in ("K", "K_R", "H", "beta")},
+    }
+    atomic_write_json(Path(args.out) / f"tune_{name}.json", res)
+    print(json.dumps({k: v for k, v in res.items() if k not in ("tuned_params", "grid_params")}, indent=2, default=str))
+    return 0
