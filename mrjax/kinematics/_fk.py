@@ -16,6 +16,7 @@ import functools
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from mrjax._errors import InputError
 from mrjax._validate import as_float_array, check_finite
@@ -34,7 +35,10 @@ def _count(name: str) -> None:
 
 def check_q(arm: Arm, q, name: str = "q"):
     """Validate a configuration array ``(..., n)`` at a public boundary; return it as a float array."""
-    a = as_float_array(q, name)
+    if isinstance(q, jax.Array) and np.issubdtype(q.dtype, np.floating):
+        a = q  # fast path for the common case (no conversion); keeps batch-1 calls cheap
+    else:
+        a = as_float_array(q, name)
     if a.ndim < 1 or a.shape[-1] != arm.n_dof:
         raise InputError(f"{name}: expected shape (..., {arm.n_dof}) for arm {arm.name!r}, got {tuple(a.shape)}")
     check_finite(a, name)
