@@ -1,0 +1,115 @@
+"""Signed Q-distance throughput: mrjax batched simplex vs scipy linprog (HiGHS) per problem.
+
+Workload: pair wrench sets of 2 robots x 3 contacts x 8 edges (48 hard-finger
+primitive wrenches), Q = the 12-vertex L1 cross-polytope (radius 0.5), a mix
+of force-closure and non-force-closure pairs. The baseline evaluates the
+definitions of Ch. 3.3.2 with HiGHS on one core (the d+ LP, then the 12
+ray-shooting LPs when the origin is inside), measured in the same run on a
+sample of the same problems; its agreement with mrjax is reported too.
+"""
+
+from __future__ import annotations
+
+import time
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from benchmarks._harness import timeit
+
+
+def _wrench_sets(rng, N, robots=2, contacts=3, n_edges=8):
+    """(N, robots*contacts*n_edges, 6) hard-finger wrench sets on a sphere-like object (lambda = 1)."""
+    C = robots * contacts
+    centre = rng.normal(size=(N, robots, 1, 3))
+    centre /= np.linalg.norm(centre, axis=-1, keepdims=True)
+    d = centre + 0.6 * rng.normal(size=(N, robots, contacts, 3))
+    d /= np.linalg.norm(d, axis=-1, keepdims=True)
+    p = (d * rng.uniform(0.5, 1.0, size=(N, robots, contacts, 1))).reshape(N, C, 3)
+    n = (-d + 0.4 * rng.normal(size=d.shape)).reshape(N, C, 3)
+    n /= np.linalg.norm(n, axis=-1, keepdims=True)
+    mu = np.repeat(rng.uniform(0.1, 1.5, size=(N, robots)), contacts, axis=1)
+    helper = np.where(np.abs(n[..., :1]) < 0.9, [1.0, 0.0, 0.0], [0.0, 1.0, 0.0])
+    t1 = np.cross(n, helper)
+    t1 /= np.linalg.norm(t1, axis=-1, keepdims=True)
+    t2 = np.cross(n, t1)
+    th = 2 * np.pi * np.arange(n_edges) / n_edges
+    f = n[:, :, None] + mu[:, :, None, None] * (np.cos(th)[None, None, :, None] * t1[:, :, None] + np.sin(th)[None, None, :, None] * t2[:, :, None])
+    tau = np.cross(np.broadcast_to(p[:, :, None], f.shape), f)
+    return np.concatenate([f, tau], axis=-1).reshape(N, C * n_edges, 6)
+
+
+def _highs_signed(a, U):
+    from scipy.optimize import linprog
+
+    K, W = len(U), len(a)
+    A_eq = np.block([[U.T, -a.T], [np.zeros((1, K)), np.ones((1, W))]])
+    r = linprog(np.r_[np.ones(K), np.zeros(W)], A_eq=A_eq, b_eq=np.r_[np.zeros(6), 1.0], bounds=(0, None), method="highs")
+    if r.fun > 1e-10:
+        return -r.fun
+    best = np.inf
+    for u in U:
+        A_eq = np.block([[u[:, None], -a.T], [np.zeros((1, 1)), np.ones((1, W))]])
+        r = linprog(np.r_[-1.0, np.zeros(W)], A_eq=A_eq, b_eq=np.r_[np.zeros(6), 1.0], bounds=(0, None), method="highs")
+        if r.status != 0:
+            return 0.0
+        best = min(best, -r.fun)
+    return best
+
+
+def run(quick: bool) -> dict:
+    from mrjax.quality._qdistance import q_distance_info
+    from mrjax.quality._tasks import cross_polytope
+
+    rng = np.random.default_rng(0)
+    on_gpu = jax.devices()[0].platform != "cpu"
+    N = 512 if quick else (262144 if on_gpu else 4096)
+    n_ref = 8 if quick else 100
+    w = _wrench_sets(rng, N)
+    U = 0.5 * np.asarray(cross_polytope(1.0))
+
+    # baseline: HiGHS per problem, one core
+    t0 = time.perf_counter()
+    ref = np.array([_highs_signed(w[i], U) for i in range(n_ref)])
+    t_ref = (time.perf_counter() - t0) / n_ref
+    base_rate = 1.0 / t_ref
+
+    rows = []
+    notes = []
+    for dtype in ("float32", "float64"):
+        with jax.enable_x64(dtype == "float64"):
+            wd = jnp.asarray(w, dtype=dtype)
+            Ud = jnp.asarray(U, dtype=dtype)
+
+            def call():
+                info = q_distance_info(wd, Ud, validate=False)
+                info.q.block_until_ready()
+                return info
+
+            t_first = time.perf_counter()
+            info = call()
+            t_first = time.perf_counter() - t_first
+            tm = timeit(call, repeat=2 if quick else 3, warmup=0)
+            rate = N / tm["median"]
+            q = np.asarray(info.q, dtype=np.float64)
+            err = float(np.max(np.abs(q[:n_ref] - ref)))
+            rows.append(
+                dict(
+                    what=f"signed Q-distance, 12-vertex Q, 48 wrenches ({dtype})",
+                    size=N,
+                    dtype=dtype,
+                    figure=rate,
+                    unit="pair evaluations/s",
+                    baseline=base_rate,
+                    ratio=rate / base_rate,
+                )
+            )
+            notes.append(
+                f"{dtype}: first call (compile + run) {t_first:.1f} s; median {tm['median'] * 1e3:.1f} ms per batch of {N}; "
+                f"force closure {np.mean(np.asarray(info.force_closure)):.0%}, certified {np.mean(np.asarray(info.certified)):.2%}, "
+                f"pivots per LP max {int(np.max(np.asarray(info.iterations)))} / mean {np.mean(np.asarray(info.iterations)):.1f}; "
+                f"max |q - HiGHS| on {n_ref} problems {err:.2e}"
+            )
+    notes.insert(0, f"Baseline: scipy.optimize.linprog (HiGHS), one problem at a time on one core: {t_ref * 1e3:.2f} ms per problem ({n_ref} sampled).")
+    return {"title": "Signed Q-distance (Ch. 3.3.2): batched exact simplex vs HiGHS", "rows": rows, "notes": "\n".join(notes)}

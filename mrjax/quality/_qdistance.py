@@ -1,0 +1,363 @@
+"""Task-specific Q-distance metric (Zhu & Wang; dissertation Ch. 3.3.2, (3.17), (3.23)).
+
+Let ``A = conv(a_1..a_W)`` be the hull of the primitive wrenches (masked) and
+``Q = conv(u_1..u_K)`` a compact polytope with the origin in its interior.
+
+* Origin inside A (force closure): ``d-_Q(0, A) = max_k d-_Q(k)`` with
+  ``d-_Q(k) = min(-rho) s.t. rho u_k = sum_i alpha_i a_i, sum alpha = 1,
+  alpha, rho >= 0``, i.e. ``-rho*_k`` with ``rho*_k`` the ray-shooting length
+  along ``u_k`` to the boundary of A. The task metric (3.17) is
+  ``Q_metric = |d-| = min_k rho*_k``: the largest ``t`` with ``t Q ⊆ A``.
+* Origin outside A: ``d+_Q(0, A) = min sum_k rho_k s.t. sum_k rho_k u_k =
+  sum_i alpha_i a_i, sum alpha = 1, rho, alpha >= 0`` (the Q-gauge distance
+  from the origin to A).
+
+Signed value: ``q = |d-| > 0`` inside, ``q = -d+ <= 0`` outside; both tend to
+0 at the force-closure boundary, so ``q`` is continuous there.
+
+How it is computed (measured choice, see benchmarks/bench_qdistance.py): the
+ray length is ``rho*_k = 1 / gamma_A(u_k)`` with the gauge of A
+``gamma_A(u) = min 1^T alpha s.t. sum_i alpha_i a_i = u, alpha >= 0`` (an LP
+with 6 rows and W columns; the substitution ``alpha <- alpha / rho`` maps the
+ray-shooting LP onto it when 0 ∈ int A, and the gauge LP is infeasible for
+some ``u_k`` exactly when 0 ∉ int A, because Q's vertices positively span
+R^6). The K gauge LPs (6 x W, vmapped over k) and the d+ LP
+(7 x (K + W)) are solved by the batched simplex of :mod:`mrjax.quality._lp`.
+(Padding all K + 1 LPs to one (7, K + W) shape and solving them in one
+``while_loop`` was measured ~25% slower: larger tableaus for the K gauge LPs.)
+
+Derivatives: the LPs are solved under ``stop_gradient``; the values are then
+recomputed differentiably from the optimal bases (``B x_B = b``,
+:func:`mrjax.quality._lp.objective_from_basis`), which is the exact
+derivative of the optimal value wherever the optimal basis is locally
+constant (non-degenerate points). Cooperative CQ (3.23) is the same function
+on the concatenated multi-robot wrench set.
+
+Kernel convention: :func:`q_distance_kernel` is written for one wrench set
+and lifted with ``jax.vmap`` (chunked with ``lax.map``) by :func:`q_distance`.
+"""
+
+from __future__ import annotations
+
+import functools
+from typing import Optional, Union
+
+import jax
+import jax.numpy as jnp
+import jax_dataclasses as jdc
+import numpy as np
+from jax import lax
+from jaxtyping import Array, Bool, Float, Int
+
+from mrjax._errors import InputError
+from mrjax._validate import as_float_array, check_finite, is_concrete
+from mrjax.quality._containers import WrenchSet
+from mrjax.quality._lp import (
+    LP_INFEASIBLE,
+    LP_ITERATION_LIMIT,
+    LP_OPTIMAL,
+    objective_from_basis,
+    solve_lp,
+)
+
+__all__ = ["QDistanceInfo", "q_distance", "q_distance_info", "q_distance_kernel", "check_q_vertices"]
+
+
+@jdc.pytree_dataclass
+class QDistanceInfo:
+    """Signed Q-distance with its parts and solver flags; every field has shape ``(...)``.
+
+    Attributes:
+        q: signed value, ``|d-|`` when force closure, ``-d+`` otherwise.
+        d_minus: ``d-_Q(0, A) = -min_k rho*_k`` (<= 0) when force closure, else 0.
+        d_plus: ``d+_Q(0, A)`` (>= 0; 0 up to the LP tolerance when force
+            closure; ``+inf`` for an empty wrench set).
+        force_closure: bool, ``0 ∈ int A`` (every gauge LP feasible).
+        certified: bool, every LP ended in an expected terminal status and the
+            two verdicts agree (force closure implies ``d+ ≈ 0``).
+        converged: bool, no LP hit the iteration cap.
+        iterations: int32, the largest pivot count over the K + 1 LPs.
+    """
+
+    q: Float[Array, "*batch"]
+    d_minus: Float[Array, "*batch"]
+    d_plus: Float[Array, "*batch"]
+    force_closure: Bool[Array, "*batch"]
+    certified: Bool[Array, "*batch"]
+    converged: Bool[Array, "*batch"]
+    iterations: Int[Array, "*batch"]
+
+
+def _gauge_lp(a, mask):
+    """Gauge LP of A: ``min 1^T alpha s.t. a^T alpha = u, alpha >= 0`` (rhs ``u`` supplied per k)."""
+    return jnp.ones((a.shape[0],), a.dtype), a.T, mask
+
+
+def _dplus_lp(a, mask, U):
+    """d+ LP: ``min 1^T rho s.t. U^T rho - a^T alpha = 0, 1^T alpha = 1, rho, alpha >= 0``."""
+    K, W = U.shape[0], a.shape[0]
+    dtype = a.dtype
+    A_p = jnp.concatenate(
+        [
+            jnp.concatenate([U.T, -a.T], axis=1),
+            jnp.concatenate([jnp.zeros((1, K), dtype), jnp.ones((1, W), dtype)], axis=1),
+        ],
+        axis=0,
+    )
+    c_p = jnp.concatenate([jnp.ones((K,), dtype), jnp.zeros((W,), dtype)])
+    m_p = jnp.concatenate([jnp.ones((K,), bool), mask])
+    b_p = jnp.zeros((7,), dtype).at[6].set(1.0)
+    return c_p, A_p, b_p, m_p
+
+
+def q_distance_kernel(
+    a: Float[Array, "W 6"],
+    mask: Bool[Array, "W"],
+    U: Float[Array, "K 6"],
+    *,
+    max_iter: Optional[int] = None,
+) -> QDistanceInfo:
+    """Signed Q-distance of ONE wrench set (3.17); lift with ``jax.vmap``.
+
+    Args:
+        a: ``(W, 6)`` primitive wrenches (force; torque / lambda).
+        mask: ``(W,)`` bool, False for padding.
+        U: ``(K, 6)`` vertices of Q (origin in the interior; not checked here).
+        max_iter: static pivot cap per LP (default from :func:`solve_lp`).
+
+    Returns:
+        :class:`QDistanceInfo` with scalar fields; differentiable in ``a`` and ``U``.
+    """
+    dtype = jnp.result_type(a.dtype, U.dtype)
+    a = a.astype(dtype)
+    U = U.astype(dtype)
+    K, W = U.shape[0], a.shape[0]
+    sg = lax.stop_gradient
+    c_g, A_g, m_g = _gauge_lp(a, mask)
+    c_p, A_p, b_p, m_p = _dplus_lp(a, mask, U)
+    sol_g = jax.vmap(lambda u: solve_lp(c_g, sg(A_g), u, m_g, max_iter=max_iter))(sg(U))
+    sol_p = solve_lp(c_p, sg(A_p), b_p, m_p, max_iter=max_iter)
+
+    # Differentiable re-evaluation from the bases; failed LPs use the (non-singular)
+    # all-artificial basis so that no NaN/inf can leak into gradients.
+    ok_g = sol_g.status == LP_OPTIMAL  # (K,)
+    basis_g = jnp.where(ok_g[:, None], sol_g.basis, jnp.arange(W, W + 6, dtype=sol_g.basis.dtype)[None, :])
+    gamma, _ = jax.vmap(lambda u, bs, sgn: objective_from_basis(c_g, A_g, u, bs, sgn))(U, basis_g, sol_g.row_sign)
+    ok_p = sol_p.status == LP_OPTIMAL
+    basis_p = jnp.where(ok_p, sol_p.basis, jnp.arange(K + W, K + W + 7, dtype=sol_p.basis.dtype))
+    d_plus_val, _ = objective_from_basis(c_p, A_p, b_p, basis_p, sol_p.row_sign)
+
+    tiny = jnp.finfo(dtype).tiny
+    fc = jnp.all(ok_g)
+    gamma = jnp.where(ok_g, gamma, 1.0)
+    gamma = jnp.where(gamma > tiny, gamma, tiny)  # gamma > 0 whenever u_k != 0
+    rho = 1.0 / gamma
+    q_in = jnp.min(jnp.where(ok_g, rho, jnp.inf))
+    q_in = jnp.where(fc, q_in, 0.0)
+
+    dp_empty = sol_p.status == LP_INFEASIBLE  # only when every wrench is masked
+    d_plus_safe = jnp.where(ok_p, jnp.maximum(d_plus_val, 0.0), 0.0)
+    d_plus = jnp.where(dp_empty, jnp.inf, d_plus_safe)
+
+    q = jnp.where(fc, q_in, jnp.where(dp_empty, -jnp.inf, -d_plus_safe))
+    # Consistency: d+ of a force-closure set is 0 up to the LP tolerance.
+    eps = jnp.finfo(dtype).eps
+    scale = jnp.maximum(jnp.max(jnp.where(mask[:, None], jnp.abs(a), 0.0)), jnp.max(jnp.abs(U)))
+    consistent = jnp.where(fc, sg(d_plus_safe) <= (eps**0.5) * jnp.maximum(scale, 1.0), True)
+    expected = ok_g | (sol_g.status == LP_INFEASIBLE)
+    certified = jnp.all(expected) & (ok_p | dp_empty) & consistent
+    converged = jnp.all(sol_g.status != LP_ITERATION_LIMIT) & (sol_p.status != LP_ITERATION_LIMIT)
+    return QDistanceInfo(
+        q=q,
+        d_minus=jnp.where(fc, -q_in, 0.0),
+        d_plus=d_plus,
+        force_closure=fc,
+        certified=certified,
+        converged=converged,
+        iterations=jnp.maximum(jnp.max(sol_g.iterations), sol_p.iterations),
+    )
+
+
+def _unpack(ws) -> tuple:
+    if isinstance(ws, WrenchSet):
+        return ws.w, ws.mask
+    if isinstance(ws, tuple) and len(ws) == 2:
+        return ws
+    return ws, None
+
+
+def check_q_vertices(q_vertices, *, name: str = "q_vertices"):
+    """Validate a Q-set: shape ``(..., K, 6)``, finite, origin in the interior.
+
+    The interior test runs qhull (scipy.spatial.ConvexHull) on every distinct
+    Q of the batch: the origin is interior iff Q is full-dimensional and every
+    facet offset is negative by more than a dtype tolerance relative to Q's
+    size. Value checks only run on concrete arrays (skipped under ``jit``).
+
+    Raises:
+        InputError: wrong shape, NaN/inf, fewer than 7 vertices, or origin not interior.
+    """
+    U = as_float_array(q_vertices, name)
+    if U.ndim < 2 or U.shape[-1] != 6:
+        raise InputError(f"{name}: expected shape (K, 6) or (..., K, 6), got {tuple(U.shape)}")
+    if U.shape[-2] < 7:
+        raise InputError(f"{name}: expected at least 7 vertices (a 6-D polytope with the origin inside), got {U.shape[-2]}")
+    check_finite(U, name)
+    if is_concrete(U):
+        from scipy.spatial import ConvexHull, QhullError
+
+        flat = np.asarray(U, dtype=np.float64).reshape((-1,) + U.shape[-2:])
+        uniq = np.unique(flat, axis=0)
+        tol = float(jnp.finfo(U.dtype).eps) ** 0.5
+        for idx, P in enumerate(uniq):
+            size = max(float(np.max(np.abs(P))), tol)
+            try:
+                margin = -float(np.max(ConvexHull(P).equations[:, -1]))
+            except QhullError:
+                margin = 0.0  # lower-dimensional: no interior at all
+            if not margin > tol * size:
+                raise InputError(
+                    f"{name}: expected a polytope containing the origin in its interior; "
+                    f"a Q-set of the batch has the origin on its boundary, outside, or is flat "
+                    f"(distance of the origin inside the hull {margin:.3g})"
+                )
+    return U
+
+
+def _bucket(size: int, chunk: int) -> int:
+    """Padded problem count: 8, 12, 16, 24, 32, ... (2^k and 1.5 * 2^k) up to ``chunk``, then multiples of it.
+
+    Bounds the number of distinct compiled shapes (one per bucket) while
+    wasting at most a third of the work on padding.
+    """
+    if size > chunk:
+        return -(-size // chunk) * chunk
+    b = 8
+    while b < size:
+        b = b * 3 // 2 if (b & (b - 1)) == 0 else b * 4 // 3
+    return min(b, chunk)
+
+
+@functools.partial(jax.jit, static_argnames=("max_iter", "chunk"))
+def _q_flat(w, mask, U, *, max_iter, chunk):
+    """``(N, W, 6)`` wrench sets, ``(K, 6)`` or ``(N, K, 6)`` Q-sets -> QDistanceInfo of shape (N,)."""
+    size = w.shape[0]
+    kern = functools.partial(q_distance_kernel, max_iter=max_iter)
+    if U.ndim == 2:
+        f = lambda args: kern(args[0], args[1], U)  # noqa: E731
+        xs = (w, mask)
+    else:
+        f = lambda args: kern(*args)  # noqa: E731
+        xs = (w, mask, U)
+    if size <= chunk:
+        return jax.vmap(lambda *a: f(a))(*xs)
+    return lax.map(f, xs, batch_size=chunk)
+
+
+def _q_batch(w, mask, U, *, max_iter, chunk):
+    """Broadcast the batch, flatten, pad to a bucket size, solve, unpad and reshape."""
+    W = w.shape[-2]
+    K = U.shape[-2]
+    batch = jnp.broadcast_shapes(w.shape[:-2], mask.shape[:-1], U.shape[:-2])
+    size = int(np.prod(batch, dtype=np.int64))
+    padded = _bucket(max(size, 1), chunk)
+    pad = padded - size
+    w = jnp.broadcast_to(w, batch + (W, 6)).reshape((size, W, 6))
+    mask = jnp.broadcast_to(mask, batch + (W,)).reshape((size, W))
+    # padding problems: an empty (all-masked) wrench set, cheap and harmless
+    w = jnp.concatenate([w, jnp.zeros((pad, W, 6), w.dtype)], axis=0)
+    mask = jnp.concatenate([mask, jnp.zeros((pad, W), bool)], axis=0)
+    if U.ndim > 2:
+        U = jnp.broadcast_to(U, batch + (K, 6)).reshape((size, K, 6))
+        U = jnp.concatenate([U, jnp.broadcast_to(U[:1], (pad, K, 6))], axis=0) if size else jnp.zeros((pad, K, 6), U.dtype)
+    out = _q_flat(w, mask, U, max_iter=max_iter, chunk=chunk)
+    return jax.tree_util.tree_map(lambda x: x[:size].reshape(batch), out)
+
+
+def q_distance_info(
+    ws: Union[WrenchSet, Float[Array, "*batch W 6"]],
+    q_vertices: Float[Array, "*qbatch K 6"],
+    *,
+    max_iter: Optional[int] = None,
+    chunk: int = 16384,
+    validate: bool = True,
+) -> QDistanceInfo:
+    """Signed Q-distance with its parts (d-, d+) and solver flags (3.17, (3.23)).
+
+    Args:
+        ws: a :class:`WrenchSet` (``w (..., W, 6)``, ``mask (..., W)``), or a
+            plain ``(..., W, 6)`` wrench array (all unmasked), or a tuple
+            ``(w, mask)``.
+        q_vertices: ``(K, 6)`` shared Q-set or ``(..., K, 6)`` batched (broadcast
+            against the wrench batch); the origin must be interior.
+        max_iter: static pivot cap per LP.
+        chunk: static; problems per vmapped chunk (bounds memory: one problem
+            holds K tableaus of 8 x (W + 7) and one of 9 x (K + W + 8)).
+        validate: check ``q_vertices`` (LP interior test) when concrete.
+
+    Returns:
+        :class:`QDistanceInfo` with fields of the broadcast batch shape.
+
+    Raises:
+        InputError: bad shapes, NaN/inf, or Q without the origin in its interior.
+
+    >>> import numpy as np
+    >>> from mrjax.quality._tasks import cross_polytope
+    >>> a = np.concatenate([np.eye(6), -np.eye(6)]) * 2.0     # cross-polytope of radius 2
+    >>> info = q_distance_info(a, cross_polytope(1.0))
+    >>> float(info.q), bool(info.force_closure)
+    (2.0, True)
+    """
+    w, mask = _unpack(ws)
+    w = as_float_array(w, "ws.w")
+    if w.ndim < 2 or w.shape[-1] != 6:
+        raise InputError(f"ws.w: expected shape (..., W, 6), got {tuple(w.shape)}")
+    if mask is None:
+        mask = jnp.ones(w.shape[:-1], dtype=bool)
+    mask = jnp.asarray(mask)
+    if mask.dtype != jnp.bool_:
+        raise InputError(f"ws.mask: expected a bool array, got dtype {mask.dtype}")
+    if mask.shape[-1:] != w.shape[-2:-1]:
+        raise InputError(f"ws.mask: expected shape (..., {w.shape[-2]}), got {tuple(mask.shape)}")
+    check_finite(w, "ws.w")
+    U = check_q_vertices(q_vertices) if validate else as_float_array(q_vertices, "q_vertices")
+    if U.ndim < 2 or U.shape[-1] != 6:
+        raise InputError(f"q_vertices: expected shape (K, 6) or (..., K, 6), got {tuple(U.shape)}")
+    try:
+        jnp.broadcast_shapes(w.shape[:-2], mask.shape[:-1], U.shape[:-2])
+    except ValueError:
+        raise InputError(
+            f"q_vertices: batch shape {tuple(U.shape[:-2])} does not broadcast with the wrench batch {tuple(w.shape[:-2])}"
+        ) from None
+    dtype = jnp.result_type(w.dtype, U.dtype)
+    return _q_batch(w.astype(dtype), mask, U.astype(dtype), max_iter=max_iter, chunk=int(chunk))
+
+
+def q_distance(
+    ws: Union[WrenchSet, Float[Array, "*batch W 6"]],
+    q_vertices: Float[Array, "*qbatch K 6"],
+    *,
+    max_iter: Optional[int] = None,
+    chunk: int = 16384,
+    validate: bool = True,
+) -> Float[Array, "*batch"]:
+    """Signed task-specific Q-distance (3.17; cooperative CQ (3.23) on the joint wrench set).
+
+    ``q = |d-_Q(0, CH(W))| > 0`` when the origin is inside the wrench hull
+    (force closure: the largest scale ``t`` with ``t Q ⊆ CH(W)``), and
+    ``q = -d+_Q(0, CH(W)) <= 0`` otherwise; continuous across the force-closure
+    boundary, never NaN (``-inf`` for an all-masked wrench set).
+    Differentiable w.r.t. the wrenches and Q's vertices (through the optimal bases).
+
+    Args: see :func:`q_distance_info`.
+
+    Returns:
+        ``(...)`` signed Q-distance.
+
+    >>> import numpy as np
+    >>> from mrjax.quality._tasks import cross_polytope
+    >>> a = np.concatenate([np.eye(6), -np.eye(6)]) + 3.0   # shifted: origin outside
+    >>> round(float(q_distance(a, cross_polytope(1.0))), 6)
+    -2.0
+    """
+    return q_distance_info(ws, q_vertices, max_iter=max_iter, chunk=chunk, validate=validate).q
