@@ -97,3 +97,19 @@ def test_deterministic_for_a_seed_and_noise_free_limit():
     clean = scan_object(box, seed=0, params=ScanParams(noise_scale=0.0))
     seen = clean.scan.seen
     np.testing.assert_allclose(clean.mesh.vertices[seen], clean.scan.precise_vertices[seen], atol=1e-12)
+
+
+def test_convex_split_of_a_non_convex_part():
+    """A part far from convex (the whole aeroplane kept as one part) is cut into nearly convex hulls that cover it."""
+    from mrjax.models._primitives import convex_parts_from_labels, fit_primitives
+
+    obj = load_object("aeroplane")
+    dec = fit_primitives(obj.mesh, min_iou=0.3)  # accepts the whole aeroplane as one (bad) primitive
+    assert dec.n_parts == 1
+    one_hull = trimesh.convex.convex_hull(obj.mesh.vertices).volume
+    parts = convex_parts_from_labels(obj.mesh, dec)
+    assert len(parts) >= 3 and all(p.is_convex for p in parts)
+    total = sum(p.volume for p in parts)
+    assert total < 0.5 * one_hull and total >= obj.volume * 0.99
+    pts, _ = trimesh.sample.sample_surface(obj.mesh, 2000, seed=4)
+    assert points_in_hulls(pts, parts, tol=1e-3).mean() > 0.995

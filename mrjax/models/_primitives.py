@@ -351,6 +351,7 @@ def _junction_cuts(t: np.ndarray, pitch: float, n_cuts: int) -> np.ndarray:
     return tl + (np.array(picked, dtype=np.float64) + 0.5) * pitch
 
 
+_FREE_CUTS = 2  # cut depths at which a cut is taken even if it does not lower the misfit at once
 _MERGE_GAP = 3  # voxels
 _MERGE_SLACK = 0.03  # IoU a merge may lose against its parts
 
@@ -518,7 +519,7 @@ def fit_primitives(
                 parts.append((comp, prim, iou))
                 continue
             best = best_cut(comp, p)
-            if best is None or best[0] >= _misfit(comp, grid, min_voxels) * (1.0 - 1e-6):
+            if best is None or (best[0] >= _misfit(comp, grid, min_voxels) * (1.0 - 1e-6) and depth >= _FREE_CUTS):
                 parts.append((comp, prim, iou))
                 continue
             for k in range(best[2]):
@@ -558,13 +559,85 @@ def mesh_sha256(mesh: trimesh.Trimesh) -> str:
     return h.hexdigest()
 
 
-def convex_parts_from_labels(mesh: trimesh.Trimesh, dec: Decomposition, *, n_samples: int = 20000, seed: int = 0) -> list[trimesh.Trimesh]:
+def _hull_volume(q: np.ndarray) -> float:
+    """Volume of the convex hull of ``q (N, 3)`` (qhull); 0 for degenerate sets."""
+    from scipy.spatial import ConvexHull, QhullError
+
+    if len(q) < 4:
+        return 0.0
+    try:
+        return float(ConvexHull(q).volume)
+    except (QhullError, ValueError):
+        return 0.0
+
+
+def _solid_fraction(q: np.ndarray, grid: VoxelGrid) -> float:
+    """Fraction of the grid points deeper than one voxel inside the convex hull of ``q`` that lie in the solid.
+
+    1 for a convex piece; the one-voxel margin ignores the shell that surface
+    noise and voxelisation leave between a hull and the solid.
+    """
+    from scipy.spatial import ConvexHull, QhullError
+
+    try:
+        hull = ConvexHull(q)
+        eq = ConvexHull(q[hull.vertices][:: max(1, len(hull.vertices) // 400)]).equations  # <= ~400 hull points
+    except (QhullError, ValueError):
+        return 1.0
+    lo = np.maximum(np.floor((q.min(0) - grid.origin) / grid.pitch).astype(int), 0)
+    hi = np.minimum(np.ceil((q.max(0) - grid.origin) / grid.pitch).astype(int) + 1, np.array(grid.occ.shape))
+    step = max(1, int(np.ceil((np.prod(hi - lo) / 40000.0) ** (1.0 / 3.0))))  # at most ~40k probe points
+    ijk = np.stack(np.meshgrid(*[np.arange(a, b, step) for a, b in zip(lo, hi)], indexing="ij"), axis=-1).reshape(-1, 3)
+    c = grid.centers(ijk)
+    inside = np.max(c @ eq[:, :3].T + eq[:, 3], axis=1) <= -grid.pitch
+    n_in = int(inside.sum())
+    return 1.0 if n_in == 0 else float(grid.occ[tuple(ijk[inside].T)].mean())
+
+
+def _convex_split(q: np.ndarray, vox: np.ndarray, grid: VoxelGrid, depth: int, *, min_solid: float, max_depth: int) -> list[np.ndarray]:
+    """Split surface points ``q`` of one part (solid voxel centres ``vox``) until each piece is nearly convex.
+
+    A piece is accepted when at least ``min_solid`` of the grid points inside
+    its convex hull are solid (:func:`_solid_fraction`). Otherwise it is cut
+    by the plane (candidate axes x junction layers and the median) that
+    minimises the summed hull volumes of the two sides — a hierarchical
+    approximate convex decomposition.
+    """
+    pitch = grid.pitch
+    if depth >= max_depth or len(vox) < 16 or _solid_fraction(q, grid) >= min_solid:
+        return [q]
+    hv = _hull_volume(q)
+    best = None
+    for R in _frames(vox):
+        for ax in range(3):
+            tv, tq = vox @ R[:, ax], q @ R[:, ax]
+            for c in np.concatenate([_junction_cuts(tv, pitch, 4), [np.median(tv)]]):
+                lv, lq = tv < c, tq < c
+                if min(lv.sum(), (~lv).sum()) < 8 or min(lq.sum(), (~lq).sum()) < 4:
+                    continue
+                cost = _hull_volume(q[lq]) + _hull_volume(q[~lq])
+                if best is None or cost < best[0]:
+                    best = (cost, lv, lq)
+    if best is None or best[0] >= 0.98 * hv:
+        return [q]
+    _, lv, lq = best
+    return _convex_split(q[lq], vox[lv], grid, depth + 1, min_solid=min_solid, max_depth=max_depth) + _convex_split(
+        q[~lq], vox[~lv], grid, depth + 1, min_solid=min_solid, max_depth=max_depth
+    )
+
+
+def convex_parts_from_labels(
+    mesh: trimesh.Trimesh, dec: Decomposition, *, n_samples: int = 20000, seed: int = 0, min_solid: float = 0.8, max_depth: int = 5
+) -> list[trimesh.Trimesh]:
     """Convex collision parts of a mesh from a voxel split.
 
     Every mesh vertex and ``n_samples`` surface samples are assigned to the
-    label of the nearest labelled voxel; each part is the convex hull (qhull,
-    through trimesh) of its points, so each surface point lies in the hull of
-    its own part and the union of parts covers the surface.
+    label of the nearest labelled voxel. A part whose points are far from
+    convex (less than ``min_solid`` of its hull is solid, e.g. a noisy
+    aeroplane the primitive fit kept whole) is split further by planes
+    (:func:`_convex_split`). Each piece is the convex hull (qhull, through
+    trimesh) of its points, so each surface point lies in the hull of its own
+    piece and the union of pieces covers the surface.
     """
     from scipy.spatial import cKDTree
 
@@ -576,13 +649,9 @@ def convex_parts_from_labels(mesh: trimesh.Trimesh, dec: Decomposition, *, n_sam
     lab = dec.labels[tuple(idx[nn].T)]
     out = []
     for k in range(dec.n_parts):
-        q = pts[lab == k]
-        if len(q) < 4:
-            continue
-        try:
-            hull = trimesh.convex.convex_hull(q)
-        except Exception:  # noqa: BLE001 - degenerate (flat) point set: skip, covered by neighbours' tolerance
-            continue
-        if hull.volume > 0:
-            out.append(hull)
+        vox = dec.grid.centers(np.argwhere(dec.labels == k))
+        for q in _convex_split(pts[lab == k], vox, dec.grid, 0, min_solid=min_solid, max_depth=max_depth):
+            if _hull_volume(q) <= 0:
+                continue  # degenerate (flat) point set: covered by the neighbours within tolerance
+            out.append(trimesh.convex.convex_hull(q))
     return out
