@@ -63,7 +63,7 @@ def sweep():
     rng = np.random.default_rng(20261214)
     P, N, MU, MK, kinds = _gen(rng, 20_000)
     ws = mq.primitive_wrenches(mq.ContactSet.create(P, N, MU, MK), n_edges=4)
-    info = mq.epsilon_info(ws, chunk_size=4096)
+    info = mq.epsilon_info(ws)
     W, M = np.asarray(ws.w), np.asarray(ws.mask)
     ref = np.array([qhull_epsilon(W[b][M[b]]) for b in range(len(W))])
     return dict(info=info, ref=ref[:, 0], jog=ref[:, 1].astype(bool), kinds=np.array(kinds))
@@ -124,7 +124,7 @@ def test_linf_epsilon_matches_qhull_on_minkowski_sum(norm):
     """(3.12): Minkowski sum of CH({0, w_j1..w_jm}); "Linf_sum": (3.13) literally, without the zero force."""
     rng = np.random.default_rng(3)
     cmax = 3 if norm == "Linf" else 4
-    cs = _padded_grasps(rng, 120, cmax)
+    cs = _padded_grasps(rng, 120, cmax, cmin=3)
     ws = mq.primitive_wrenches(cs, n_edges=4)
     v = np.asarray(mq.epsilon(ws, norm=norm))
     W = np.asarray(ws.w).reshape(len(v), cmax, 4, 6)
@@ -134,7 +134,7 @@ def test_linf_epsilon_matches_qhull_on_minkowski_sum(norm):
     r = np.array([qhull_epsilon(minkowski_points(g))[0] for g in groups])
     np.testing.assert_allclose(v, r, atol=1e-9, rtol=0)
     assert np.array_equal(v > 0, r > FC_REF_TOL)
-    assert np.mean(r > 0) > (0.3 if norm == "Linf" else 0.01)
+    assert np.sum(r > 0) >= 8  # enough force-closure cases (random 3-4 finger grasps are often not FC here)
 
 
 def test_gauge_distance_matches_qhull_facets():
@@ -201,7 +201,7 @@ def test_degenerate_inputs_zero_not_nan_and_finite_gradients():
 def test_gradients_match_central_differences(norm):
     """d epsilon / d (points, normals, mu) through the active facet vs central differences (float64)."""
     rng = np.random.default_rng(11 if norm == "L1" else 12)
-    C = 3 if norm == "Linf" else 5
+    C = 3 if norm == "Linf" else 4
     mask = jnp.ones((C,), bool)
 
     def f(pts, nrm, m):

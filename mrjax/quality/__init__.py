@@ -1,7 +1,7 @@
 """Grasp quality (dissertation Ch. 3): contact models, wrench spaces, metrics."""
 
 from mrjax.quality._containers import ContactSet, WrenchSet
-from mrjax.quality._epa import Buffers, DEFAULT_BUFFERS
+from mrjax.quality._epa import DEFAULT_BUFFERS, SAFE_BUFFERS, Buffers
 from mrjax.quality._epsilon import (
     EpsilonResult,
     epsilon,
@@ -21,6 +21,7 @@ __all__ = [
     "Buffers",
     "ContactSet",
     "DEFAULT_BUFFERS",
+    "SAFE_BUFFERS",
     "EpsilonResult",
     "WrenchSet",
     "concat_wrenches",

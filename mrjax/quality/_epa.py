@@ -74,7 +74,12 @@ class Buffers(NamedTuple):
         return Buffers(min(64, self.vmax * k), self.fmax * k, self.vismax * k, self.hmax * k)
 
 
+#: Covers every problem of the measured table (2,025 pair sets of 48 wrenches: max 29 vertices,
+#: 824 facets, 116 visible, 162 horizon ridges; see benchmarks/bench_epsilon.py).
 DEFAULT_BUFFERS = Buffers()
+#: The measured maxima x2 (vertices capped at 64 by the ridge keys): the default under ``jit``,
+#: where no retry is possible.
+SAFE_BUFFERS = Buffers(vmax=64, fmax=1664, vismax=240, hmax=336)
 
 
 class EpaOut(NamedTuple):
@@ -197,30 +202,36 @@ def initial_simplex(w, member, rank_tol, with_origin: bool = False):
     eye = jnp.eye(DIM, dtype=dtype)
     p0, i0 = group_support(w, member, eye[0], with_origin)
     sup = jax.vmap(lambda u: group_support(w, member, u, with_origin))
-    Q = jnp.zeros((DIM, DIM), dtype)  # orthonormal rows spanning the affine hull directions so far
-    Xs = [p0]
-    Is = [i0]
-    ok = jnp.any(member)
-    for k in range(DIM):
+    G = member.shape[0]
+
+    def step(k, st):
+        Q, X, I, ok = st
         R = eye - (eye @ Q.T) @ Q  # rows: e_i projected off span(Q)
         rn = jnp.linalg.norm(R, axis=-1)
         Rn = R / jnp.where(rn > 0, rn, 1.0)[:, None]
         U = jnp.concatenate([Rn, -Rn], axis=0)  # (12, 6)
-        P, I = sup(U)  # (12, 6), (12, G)
+        P, Ids = sup(U)  # (12, 6), (12, G)
         h = jnp.sum(P * U, axis=-1) - U @ p0  # extent beyond p0 along each direction
-        width = h[:DIM] + h[DIM:]
-        width = jnp.where(rn > 0.1, width, -1.0)
+        width = jnp.where(rn > 0.1, h[:DIM] + h[DIM:], -1.0)
         i = jnp.argmax(width)
         ok = ok & (width[i] > rank_tol)
         j = jnp.where(h[i] >= h[i + DIM], i, i + DIM)
-        pk, ik = P[j], I[j]
+        pk, ik = P[j], Ids[j]
         v = pk - p0
-        v = v - Q.T @ (Q @ v)
+        for _ in range(2):  # Gram-Schmidt twice
+            v = v - Q.T @ (Q @ v)
         vn = jnp.linalg.norm(v)
         Q = Q.at[k].set(v / jnp.where(vn > 0, vn, 1.0))
-        Xs.append(pk)
-        Is.append(ik)
-    return jnp.stack(Xs), jnp.stack(Is), ok
+        return Q, X.at[k + 1].set(pk), I.at[k + 1].set(ik.astype(I.dtype)), ok
+
+    st = (
+        jnp.zeros((DIM, DIM), dtype),  # orthonormal rows spanning the affine hull directions so far
+        jnp.zeros((DIM + 1, DIM), dtype).at[0].set(p0),
+        jnp.zeros((DIM + 1, G), jnp.int32).at[0].set(i0.astype(jnp.int32)),
+        jnp.any(member),
+    )
+    _, X, I, ok = lax.fori_loop(0, DIM, step, st)
+    return X, I, ok
 
 
 def compact(flags, size: int, fill: int):

@@ -27,10 +27,11 @@ from jaxtyping import Array, Bool, Float, Int
 from mrjax._errors import InputError, NotCertifiedError
 from mrjax._validate import as_float_array, check_finite, is_concrete
 from mrjax.quality._containers import WrenchSet
-from mrjax.quality._epa import DEFAULT_BUFFERS, Buffers, epa_search, facet_plane, gather_vertices
+from mrjax.quality._epa import DEFAULT_BUFFERS, SAFE_BUFFERS, Buffers, epa_search, facet_plane, gather_vertices
 
 NORMS = ("L1", "Linf", "Linf_sum")
-#: First-pass buffers of the eager API (overflowing problems are retried with DEFAULT_BUFFERS and larger).
+#: First-pass buffers of the eager API: enough for ~90% of 48-wrench pair sets; overflowing problems are
+#: retried with DEFAULT_BUFFERS, then 2x and 4x larger ones.
 FAST_BUFFERS = Buffers(vmax=64, fmax=512, vismax=64, hmax=128)
 RETRY_BUFFERS = (DEFAULT_BUFFERS, DEFAULT_BUFFERS.scaled(2), DEFAULT_BUFFERS.scaled(4))
 #: Incremented each time ``epsilon_kernel`` is traced (tests check it traces once per shape).
@@ -221,7 +222,7 @@ def epsilon_info(
     buffers first; any problem whose buffers overflowed is recomputed with
     larger ones, and :class:`NotCertifiedError` is raised if even the largest
     fail. Under ``jit``/``grad`` (traced inputs) one vmapped pass with
-    ``buffers`` (default :data:`DEFAULT_BUFFERS`) runs; uncertified entries keep
+    ``buffers`` (default :data:`SAFE_BUFFERS`, twice the measured maxima) runs; uncertified entries keep
     ``certified=False`` with a lower bound and a ``RuntimeWarning`` is issued.
 
     Args:
@@ -257,7 +258,7 @@ def epsilon_info(
     kw = dict(n_contacts=ws.n_contacts, norm=norm)
     traced = not all(is_concrete(a) for a in (ws.w, ws.mask, ws.contact_index) + (() if gv is None else (gv,)))
     if traced:
-        buf = buffers or DEFAULT_BUFFERS
+        buf = buffers or SAFE_BUFFERS
         r = jax.vmap(lambda a, b: epsilon_kernel(a, b, cidx, gv, buffers=buf, **kw))(w, mask)
         jax.debug.callback(_warn_uncertified, jnp.all(r.certified))
     else:
