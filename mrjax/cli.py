@@ -8,6 +8,7 @@ import sys
 
 # (module, attribute) pairs: each ``register(subparsers)`` adds subcommands.
 _REGISTRARS = [
+    "mrjax._demo",
     "mrjax.quality._cli",
     "mrjax.sim._cli",
     "mrjax.coordination._cli",

@@ -17,11 +17,11 @@ def load_object(name: str, **kwargs):
     return _load(name, **kwargs)
 
 
-def list_objects() -> list[str]:
-    """Names accepted by :func:`load_object`."""
+def list_objects(**kwargs) -> list[str]:
+    """Names accepted by :func:`load_object` (``include_scanned=True`` adds the scanned variants)."""
     from mrjax.models._objects import list_objects as _list
 
-    return _list()
+    return _list(**kwargs)
 
 
 __all__ = ["load_hand", "load_object", "list_objects"]
