@@ -4,8 +4,8 @@ The same kinematic auto-grasp (mrjax.sim._close) runs on every back end, so
 the figures compare like with like: MuJoCo C on one core is the serial,
 GraspIt!-like baseline; ``mujoco-mp`` spreads it over all cores (process
 start-up included); MJX runs ``chunk`` hypotheses per jitted, vmapped call
-(compile excluded, measured separately). Objects: a 6 cm cube and a 4 cm
-sphere given as primitives (the fast MJX path). Hypotheses: random
+(compile excluded, measured separately). Object: a 6 cm cube given as a
+box primitive (the fast MJX path). Hypotheses: random
 directions on a 20 cm sphere, approaching the object centre (+-1 cm lateral).
 """
 
@@ -67,9 +67,10 @@ def run(quick: bool) -> dict:
     dtype = "float64" if jax.config.jax_enable_x64 else "float32"
     rows = []
     notes = []
+    closed = {}
     for hand_name in ("barrett", "jaco"):
         hand = load_hand(hand_name)
-        for obj in _objects()[: 1 if quick else 2]:
+        for obj in _objects()[:1]:  # one object: every MJX compile costs minutes on CPU
             hc = _hyps(hand, n_c)
             t0 = time.perf_counter()
             close_hands(hand, obj, hc, backend="mujoco")
@@ -92,13 +93,14 @@ def run(quick: bool) -> dict:
             rows.append(dict(what=f"closings/s, MJX chunk {chunk}, {what}", size=n_x, dtype=dtype, figure=x_rate, unit="1/s",
                              baseline=c_rate, ratio=x_rate / c_rate))
             rows.append(dict(what=f"MJX first call (compile + run), {what}", size=n_x, dtype=dtype, figure=compile_s, unit="s"))
-            notes.append(f"{what}: {float(np.mean(np.asarray(gs.ok))):.0%} of MJX closings ok")
+            notes.append(f"{what}: {float(np.mean(np.asarray(gs.ok))):.0%} of MJX closings ok.")
+            closed[hand_name] = gs
     # hand-hand collision matrix
     G = 40 if quick else 400
     ha, hb = load_hand("barrett"), load_hand("jaco")
-    obj = _objects()[0]
-    ga = close_hands(ha, obj, _hyps(ha, G, seed=5), backend="mjx", chunk=min(G, chunk))
-    gb = close_hands(hb, obj, _hyps(hb, G, seed=6), backend="mjx", chunk=min(G, chunk))
+    G = min(G, n_x)
+    take = lambda gs: jax.tree_util.tree_map(lambda x: x[:G], gs)  # noqa: E731  (reuse the timed closings)
+    ga, gb = take(closed["barrett"]), take(closed["jaco"])
     jax.block_until_ready(hand_collisions(ha, ga, hb, gb))
     t = timeit(lambda: jax.block_until_ready(hand_collisions(ha, ga, hb, gb)), repeat=3)
     m = two_hand_model(ha, hb)

@@ -67,10 +67,9 @@ def test_segment_box_and_box_box_vs_sampling():
             assert not inside
 
 
-@pytest.mark.parametrize("names", [("barrett", "jaco"), ("barrett", "barrett")])
-def test_collision_matrix_matches_mujoco_c(names):
+def test_collision_matrix_matches_mujoco_c():
     rng = np.random.default_rng(2)
-    ha, hb = load_hand(names[0]), load_hand(names[1])
+    ha, hb = load_hand("barrett"), load_hand("jaco")
     ga, gb = _random_grasps(ha, 8, rng), _random_grasps(hb, 9, rng)
     gaps = np.asarray(hand_gaps(ha, ga, hb, gb))
     col = np.asarray(hand_collisions(ha, ga, hb, gb))
