@@ -7,7 +7,7 @@
 
 from mrjax.coordination._approaches import APPROACHES, Plans, de_terms, de_weights, plan, plan_all, plan_batch
 from mrjax.coordination._observe import ObservationNoise, nearest_hypothesis, sample_observation_noise
-from mrjax.coordination._tables import CoordinationTables, permute_robots, tables_from_arrays
+from mrjax.coordination._tables import CoordinationTables, permute_robots, quality_tables, tables_from_arrays
 
 __all__ = [
     "APPROACHES",
@@ -21,6 +21,7 @@ __all__ = [
     "plan",
     "plan_all",
     "plan_batch",
+    "quality_tables",
     "sample_observation_noise",
     "tables_from_arrays",
 ]

@@ -326,3 +326,99 @@ def permute_robots(tables: CoordinationTables, order: Sequence[int]) -> Coordina
         metric=tables.metric,
         source=tables.source,
     )
+
+
+def quality_tables(
+    grasp_sets: Sequence,
+    metric="epsilon",
+    *,
+    hands: Optional[Sequence] = None,
+    obj=None,
+    n_edges: int = 8,
+    torque_scale="combined",
+) -> CoordinationTables:
+    """Coordination tables from the grasp pipeline's GraspSets (Ch. 4.3, 5.1).
+
+    Wires ``mrjax.quality.primitive_wrenches`` (3.8), ``mrjax.quality.tuple_table``
+    (Cε (3.22) or CQ (3.23) over every combination, exact) and
+    ``mrjax.sim.hand_collisions``:
+
+    - ``single[i]``: the metric of robot i's grasps alone (own torque scale), 0 where the
+      closing failed (``GraspSet.ok`` False);
+    - ``true``: the N-robot table with every robot's own embodiment;
+    - ``own[i]``: the m-robot tables (m = 2..N) with robot i's grasps for every hand;
+    - ``collision``: pairwise hand–hand collisions of the real embodiments; robot i's
+      own model uses ``hand_collisions(hand_i, G_i, hand_i, G_i)``;
+    - ``valid`` (3.21): each robot's own grasp is force closure and closed.
+
+    Args:
+        grasp_sets: N >= 2 ``mrjax.sim.GraspSet`` (one per robot, same object frame).
+        metric: ``"epsilon"``, ``"epsilon_Linf"`` or a task (see ``tuple_table``).
+        hands: the N hand models (default ``mrjax.models.load_hand(embodiment)``).
+        obj: the object (passed to ``hand_collisions``).
+        n_edges: friction-cone edges per contact.
+        torque_scale: see ``mrjax.quality.tuple_table``.
+
+    Returns:
+        CoordinationTables with ``source="pipeline"``.
+    """
+    from mrjax.quality import primitive_wrenches
+    from mrjax.quality._tables import tuple_table
+    from mrjax.sim import GraspSet, hand_collisions
+
+    gs = list(grasp_sets)
+    n = len(gs)
+    if n < 2:
+        raise InputError(f"grasp_sets: expected GraspSets of at least 2 robots, got {n}")
+    for i, g in enumerate(gs):
+        if not isinstance(g, GraspSet):
+            raise InputError(f"grasp_sets[{i}]: expected a mrjax.sim.GraspSet, got {type(g).__name__}")
+    if hands is None:
+        from mrjax.models import load_hand
+
+        hands = [load_hand(g.embodiment) for g in gs]
+    if len(hands) != n:
+        raise InputError(f"hands: expected {n} hand models, got {len(hands)}")
+    ws = [primitive_wrenches(g.contacts, n_edges=n_edges) for g in gs]
+    ok = [np.asarray(g.ok, dtype=bool) for g in gs]
+    single, valid = [], []
+    for i in range(n):
+        t1 = tuple_table([ws[i]], metric, torque_scale="own")
+        v = np.asarray(t1.force_closure) & ok[i]
+        single.append(np.where(ok[i], np.asarray(t1.value), 0.0))
+        valid.append(v)
+    true = tuple_table(ws, metric, torque_scale=torque_scale)
+    own, own_f = [], []
+    for i in range(n):
+        c_ii = np.asarray(hand_collisions(hands[i], gs[i], hands[i], gs[i], obj))
+        tabs, feas = [], []
+        for m in range(2, n + 1):
+            tm = tuple_table([ws[i]] * m, metric, torque_scale=torque_scale)
+            g = gs[i].n
+            idx = np.indices((g,) * m)
+            f = np.ones((g,) * m, dtype=bool)
+            for a in range(m):
+                f &= valid[i][idx[a]]
+            for a, b in itertools.combinations(range(m), 2):
+                f &= ~c_ii[idx[a], idx[b]]
+            tabs.append(np.asarray(tm.value))
+            feas.append(f)
+        own.append(tabs)
+        own_f.append(feas)
+    coll = {
+        (i, j): np.asarray(hand_collisions(hands[i], gs[i], hands[j], gs[j], obj))
+        for i, j in itertools.combinations(range(n), 2)
+    }
+    return tables_from_arrays(
+        single=single,
+        own=own,
+        own_feasible=own_f,
+        true=np.asarray(true.value),
+        collision=coll,
+        valid=valid,
+        force_closure=np.asarray(true.force_closure),
+        poses=[np.asarray(g.poses) for g in gs],
+        names=[g.embodiment for g in gs],
+        metric=str(true.metric),
+        source="pipeline",
+    )
