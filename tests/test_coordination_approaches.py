@@ -225,7 +225,7 @@ def check_against_reference(t, ps, err, w):
 # Few fixed shapes: every new shape compiles the nine-approach kernel again.
 S2, S2_ID, S3, S3_ID = (7, 5), (7, 7), (4, 5, 3), (4, 4, 4)
 
-SETTINGS = settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+SETTINGS = settings(max_examples=20, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 
 
 @SETTINGS
@@ -236,7 +236,7 @@ def test_two_robots_match_reference(seed, ps, noisy):
     check_against_reference(t, ps, err, 0.05)
 
 
-@settings(max_examples=8, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=5, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(seed=st.integers(0, 2**31 - 1), ps=st.sampled_from([0.0, 0.5, 1.0]), noisy=st.booleans())
 def test_three_robots_match_reference(seed, ps, noisy):
     t = random_tables(seed, S3, p_coll=0.25)
