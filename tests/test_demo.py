@@ -1,0 +1,40 @@
+"""The README's main job runs end to end (small settings) and its outputs are consistent."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+
+from mrjax.cli import main
+
+
+def test_demo_end_to_end_small(tmp_path):
+    out = tmp_path / "demo"
+    rc = main(["demo", "-n", "6", "--backend", "mujoco", "--out", str(out)])
+    assert rc == 0
+    res = json.loads((out / "demo.json").read_text())
+    assert res["table_shape"] == [6, 6]
+    plans = res["plans"]
+    assert set(plans) == {"CZ", "DIB", "DI", "DA", "DE", "SDIB", "SDI", "SDA", "SDE"}
+    cz = plans["CZ"]["quality"]
+    for name, p in plans.items():
+        assert p["quality"] <= cz + 1e-12, name  # the centralized optimum bounds every approach (4.1)
+        assert 0.0 <= p["percent"] <= 100.0 + 1e-9
+    assert (out / "quality_map.png").stat().st_size > 1000
+    assert "| CZ |" in (out / "demo.md").read_text()
+    for g in res["grasps"]:
+        assert g["hypotheses"] == 6 and 0 <= g["force_closure"] <= g["closed"] <= 6
+
+
+def test_quality_demo(tmp_path):
+    from mrjax.quality._demo import run_demo
+
+    res = run_demo(tmp_path, quiet=True)
+    # both robots hold the box in force closure, and pooling their wrenches can only enlarge the hull
+    assert res["robot1"]["force_closure"] and res["robot2"]["force_closure"]
+    c = res["cooperative"]["C_epsilon_L1"]
+    assert c >= max(res["robot1"]["epsilon_L1"], res["robot2"]["epsilon_L1"]) - 1e-12
+    assert np.isfinite(c) and (tmp_path / "quality_demo.png").exists()
+    for t in res["tasks"].values():
+        assert t["CQ"] >= max(t["robot1_Q"], t["robot2_Q"]) - 1e-9
