@@ -183,6 +183,8 @@ def test_scaling_q_scales_metric_and_batch_shapes():
         q = q_distance(ws, U)
         assert q.shape == shape
         np.testing.assert_allclose(np.asarray(q).ravel(), q1[:n], atol=1e-12)
+    # chunked path (lax.map over chunks of 4 problems) gives the same values
+    np.testing.assert_allclose(np.asarray(q_distance((w, mask), U, chunk=4)), q1, atol=1e-12)
     Ub = np.stack([U, 2.0 * U])[:, None]  # (2, 1, K, 6) against a (1, 3, W, 6) wrench batch
     q = np.asarray(q_distance((w[None, :3], mask[None, :3]), Ub))
     assert q.shape == (2, 3)

@@ -357,7 +357,7 @@ def q_distance(
     >>> import numpy as np
     >>> from mrjax.quality._tasks import cross_polytope
     >>> a = np.concatenate([np.eye(6), -np.eye(6)]) + 3.0   # shifted: origin outside
-    >>> round(float(q_distance(a, cross_polytope(1.0))), 6)
-    -2.0
+    >>> round(float(q_distance(a, cross_polytope(1.0))), 6)  # nearest point: L1 norm 17
+    -17.0
     """
     return q_distance_info(ws, q_vertices, max_iter=max_iter, chunk=chunk, validate=validate).q
