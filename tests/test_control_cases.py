@@ -82,7 +82,7 @@ def _random_tasks(B, seed=7):
     beta = rng.uniform(0.1, 0.3, B)
     q0 = np.asarray(base.q0)
     # a lower limit on q_A2 and an upper limit on q_B2, just outside the activation band
-    lo = q0[1] - beta - rng.uniform(0.005, 0.05, B)
+    lo = q0[1] - beta * rng.uniform(0.6, 1.0, B)  # start inside the band, 0.6-1.0 beta from the limit
     hi = q0[4] + beta + rng.uniform(0.005, 0.05, B)
     t = np.arange(n_t) * DT
     s = np.minimum(t / (0.8 * t[-1]), 1.0)
@@ -121,12 +121,12 @@ def _random_tasks(B, seed=7):
 def test_randomized_redundant_tasks_never_cross_limits():
     """1,024 random Case-II tasks (direction, distance, limit, beta), one vmapped rollout each.
 
-    One joint limit per task (q_A2's lower limit just beyond the band): with the relative task (3 rows) and A's
+    One joint limit per task (q_A2's lower limit, the start inside its band): with the relative task (3 rows) and A's
     (x, y) task, the system keeps one redundant motion, enough for one critical joint.
     """
     r = _random_tasks(1024)
     m, er, wmax = r["m"], r["er"], r["wmax"]
     assert not np.any(r["fault"])
-    assert (wmax > 0.5).sum() > 100  # avoidance really engaged in many tasks
+    assert (wmax > 0.0).mean() > 0.9 and (wmax > 0.2).sum() >= 10  # tasks start in the band; some are driven deep
     assert m.min() > 0.0, f"{(m <= 0).sum()} of {len(m)} tasks crossed a limit"
     assert er.max() < 5e-5  # relative pose error bound (m, rad) at 50 Hz

@@ -68,12 +68,13 @@ def test_singular_configurations_give_finite_commands(dual_batch):
 
 @pytest.fixture(scope="module")
 def planar():
-    return mc.planar_case("II", duration=0.5, dt=0.05)
+    case = mc.planar_case("II", duration=0.5, dt=0.05)
+    f = jax.jit(lambda p, q, r: mc.step(p, mc.ControlState(q), r, system=case.system))
+    return case, f
 
 
 def test_nan_reference_and_params_fault_and_finite_gradients(planar):
-    case = planar
-    f = jax.jit(lambda p, q, r: mc.step(p, mc.ControlState(q), r, system=case.system))
+    case, f = planar
     ref = case.reference_at(0)
     bad_ref = jdc.replace(ref, v_ba_ae=ref.v_ba_ae.at[0].set(jnp.nan))
     qdot, info = f(case.params, case.q0, bad_ref)
@@ -91,8 +92,7 @@ def test_nan_reference_and_params_fault_and_finite_gradients(planar):
 
 
 def test_step_traces_once_per_shape(planar):
-    case = planar
-    f = jax.jit(lambda p, q, r: mc.step(p, mc.ControlState(q), r, system=case.system))
+    case, f = planar
     f(case.params, case.q0, case.reference_at(0))[0].block_until_ready()
     before = TRACE_COUNT["step"]
     rng = np.random.default_rng(1)

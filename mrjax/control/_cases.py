@@ -213,7 +213,7 @@ def planar_case(
 
 #: Joint-limit rows of Table 8.4 adapted to mrjax's Jaco and LWR4+ models: (index into
 #: [q_A (6), q_B (7)], q_min, q_max) in rad. See :func:`dual_arm_case`.
-DUAL_ARM_LIMIT_ROWS = {"B": (2, -0.04, 0.59), "C": (6, 0.08, 0.88)}
+DUAL_ARM_LIMIT_ROWS = {"B": (2, -0.59, 0.092), "C": (6, -0.88, 0.125)}
 
 
 def dual_arm_case(
@@ -235,9 +235,10 @@ def dual_arm_case(
     0.388) m; 100 Hz. Cases (Table 8.3): A no limits, B a limit on the Jaco's q_A3,
     C a limit on the LWR's q_B1, D both. Table 8.4's numbers belong to the real arms'
     zero positions; here each limit is placed (with Table 8.4's beta = 0.05 rad, k = 10,
-    h = 20) so that the unconstrained circle of Case A would cross it by about 0.05 rad: q_A3 in [-0.04, 0.59] rad (Case A sweeps
-    [-0.088, 0.142]) and q_B1 in [0.08, 0.88] rad (Case A sweeps [0.033, 0.175]; Table 8.4:
-    [0.1, 0.88]).
+    h = 20) so that the unconstrained circle of Case A would cross it by 0.05 rad while the
+    start lies outside the band: q_A3 in [-0.59, 0.092] rad (Case A sweeps [-0.088, 0.142],
+    starts at -0.049) and q_B1 in [-0.88, 0.125] rad (Case A sweeps [0.033, 0.175], starts at
+    0.054); Table 8.4 has [0.1, 0.59] and [0.1, 0.88] for the real arms.
     The LWR's base sits at (0.35, -1.438, 0) m, yawed to face the Jaco.
 
     Args:

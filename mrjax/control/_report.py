@@ -184,11 +184,14 @@ def plot_dual(case: Case, runs: dict, out: Path) -> list[Path]:
                 t = np.arange(r.q.shape[0]) * case.dt
                 ax.plot(t, np.asarray(r.q)[:, k], label=label)
             lo, hi, b = float(lim.q_min[k]), float(lim.q_max[k]), float(case.params.beta[k])
+            qk = np.concatenate([np.asarray(r.q)[:, k] for r in runs.values()])
+            span_lo, span_hi = qk.min() - 0.1, qk.max() + 0.1
             for v, st in ((lo, "-"), (hi, "-"), (lo + b, ":"), (hi - b, ":")):
-                ax.axhline(v, color="r" if st == "-" else "g", ls=st, lw=1)
+                if span_lo <= v <= span_hi:
+                    ax.axhline(v, color="r" if st == "-" else "g", ls=st, lw=1)
             name = f"q_A{k + 1}" if k < case.system.n_a else f"q_B{k - case.system.n_a + 1}"
             ax.set_ylabel(f"{name} (rad)")
-            ax.set_ylim(lo - 0.1, min(hi, lo + 0.5))
+            ax.set_ylim(span_lo, span_hi)
         axs[0, 0].legend(fontsize=7)
         axs[0, 0].set_title(f"Case {case.name}: limited joints (cf. Fig. 8.9)")
         axs[-1, 0].set_xlabel("t (s)")
