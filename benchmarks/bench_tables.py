@@ -1,0 +1,100 @@
+"""Exact cooperative tables for three robots (10^6 triples) and all nine approaches on them.
+
+Issue 4's target: three robots with |G| = 100 each — exact cooperative
+qualities (C-epsilon, (3.22), over the union of the three robots' wrenches) and
+all approaches — in <= 10 s on one H100. Baseline in the same run: qhull on one
+core on a random subset of the triples (extrapolated).
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from benchmarks._harness import timeit
+
+
+def _grasps(rng, G, C=3, mu=(0.4, 1.0)):
+    p = rng.normal(size=(G, C, 3))
+    p /= np.linalg.norm(p, axis=-1, keepdims=True)
+    p *= 0.1
+    n = -p / 0.1 + 0.3 * rng.normal(size=p.shape)
+    return p, n, rng.uniform(*mu, size=(G, C))
+
+
+def _qhull_eps(w):
+    from scipy.spatial import ConvexHull, QhullError
+
+    try:
+        return max(0.0, float(np.min(-ConvexHull(w).equations[:, -1])))
+    except QhullError:
+        return 0.0
+
+
+def run(quick: bool) -> dict:
+    import jax
+    import jax.numpy as jnp
+
+    from mrjax import coordination as mco
+    from mrjax import quality as mq
+
+    G = 12 if quick else 100
+    on_gpu = jax.default_backend() != "cpu"
+    chunk = 131072 if on_gpu else 2048
+    rows = []
+    rng = np.random.default_rng(0)
+    for dtype in ("float32", "float64"):
+        old = jax.config.jax_enable_x64
+        jax.config.update("jax_enable_x64", dtype == "float64")  # benchmark script only
+        try:
+            css = [mq.ContactSet.create(*(x.astype(dtype) for x in _grasps(rng, G))) for _ in range(3)]
+            wss = [mq.primitive_wrenches(cs) for cs in css]
+            tab = mq.tuple_table(wss, "epsilon", chunk_size=chunk)  # warm-up compiles
+            t = timeit(lambda: jax.block_until_ready(mq.tuple_table(wss, "epsilon", chunk_size=chunk).value),
+                       repeat=2, warmup=0)
+            own = [[np.asarray(mq.tuple_table([w, w], "epsilon", chunk_size=chunk).value),
+                    np.asarray(mq.tuple_table([w, w, w], "epsilon", chunk_size=chunk).value)] for w in wss]
+            single = [np.asarray(mq.single_table(w).value) for w in wss]
+            tables = mco.tables_from_arrays(single=single, own=own, true=np.asarray(tab.value),
+                                            valid=[s > 0 for s in single])
+            mco.plan_all(tables)
+            tp = timeit(lambda: jax.block_until_ready(mco.plan_all(tables).quality), repeat=3, warmup=1)
+            n = G**3
+            cert = float(np.mean(np.asarray(tab.certified)))
+            rows.append(dict(what="exact C-epsilon, all triples (tuple_table)", size=f"{G}^3 = {n} triples x 72 wrenches",
+                             dtype=dtype, figure=t["best"], unit="s", per_triple_us=t["best"] / n * 1e6,
+                             certified=cert))
+            rows.append(dict(what="all nine approaches on the triple tables (plan_all)", size=f"{G}^3", dtype=dtype,
+                             figure=tp["best"] * 1e3, unit="ms"))
+            if dtype == "float64":
+                idx = rng.integers(0, G, size=(200 if not quick else 40, 3))
+                w_np = [np.asarray(w.w) for w in wss]
+                lam = [np.asarray(w.torque_scale) for w in wss]
+                t0 = time.perf_counter()
+                ref = []
+                for a, b, c in idx:
+                    L = max(lam[0][a], lam[1][b], lam[2][c])
+                    parts = [w_np[r][i].copy() for r, i in enumerate((a, b, c))]
+                    for r, (part, i) in enumerate(zip(parts, (a, b, c))):
+                        part[:, 3:] *= lam[r][i] / L
+                    ref.append(_qhull_eps(np.vstack(parts)))
+                tq = (time.perf_counter() - t0) / len(idx)
+                val = np.asarray(tab.value)[idx[:, 0], idx[:, 1], idx[:, 2]]
+                err = float(np.max(np.abs(val - np.array(ref))))
+                rows.append(dict(what="qhull C-epsilon, 1 core (subset, extrapolated)", size=f"{G}^3", dtype="float64",
+                                 figure=tq * n, unit="s", baseline="", ratio=(tq * n) / t["best"],
+                                 max_abs_diff=err))
+        finally:
+            jax.config.update("jax_enable_x64", old)
+    return {
+        "title": "Three robots: exact cooperative tables and all approaches",
+        "rows": rows,
+        "notes": (f"Random 3-contact grasps (8 edges, mu 0.4-1.0) per robot; combined torque scale (3.20) over the "
+                  f"triple; chunk {chunk}; the qhull row's ratio is qhull-extrapolated time / mrjax float64 time; "
+                  "max_abs_diff compares the mrjax table with qhull on the subset."),
+    }
+
+
+if __name__ == "__main__":
+    print(run(quick=True))
