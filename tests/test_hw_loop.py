@@ -205,3 +205,43 @@ def test_sim_pair_servo_quality_differs_and_holds_pose():
     hw.run_fixed_rate(_const(0.0), r2, config=hw.LoopConfig(max_ticks=50), clock=pair2.clock)
     assert np.abs(r2.read().q - q0).max() < 1e-3
     assert not np.allclose(q_start, robot.read().q)
+
+
+def test_cooperative_controller_on_sim_pair_keeps_relative_pose():
+    """Ch. 8.4 Case A at 100 Hz through the loop on MuJoCo arms: the same jitted mc.step as the rollouts.
+
+    The relative position error stays within the dissertation's hardware figure (<= 5.1-5.9 mm), and
+    the slow, delayed Jaco servo (its native controller "was fixed and did not allow tuning") costs
+    relative accuracy against equally good servos.
+    """
+    from mrjax import control as mc
+    from mrjax import kinematics as mk
+
+    case = mc.dual_arm_case("A")
+    s = case.system
+    pa, qa = hw.base_pose(s.T_world_ba)
+    pb, qb = hw.base_pose(s.T_world_bb)
+    q0 = np.asarray(case.q0)
+    P_R = np.array([0.0, 0.5, 0.0])
+    worst = {}
+    for label, kv, delay in (("slow_jaco", (2.0, 20.0), (10, 0)), ("equal", (20.0, 20.0), (0, 0))):
+        pair = hw.SimArmPair(("jaco", "kuka_lwr4p"), base_pos=(pa, pb), base_quat=(qa, qb), kv=kv,
+                             delay_steps=delay, q0=(q0[:6], q0[6:]), qdot_max=(1.0, 1.0))
+        robot = hw.CombinedArm(pair.handles)
+        # the MuJoCo scene's end effectors start where the kinematics says they are
+        st = robot.read()
+        T = np.asarray(mk.relative_pose(s.arm_a, st.q[:6], s.T_world_ba, s.arm_b, st.q[6:], s.T_world_bb))
+        assert np.linalg.norm(T[:3, 3] - P_R) < 1e-6
+        policy = hw.controller_policy(case.params, s, case.references, case.dt)
+        errs = []
+
+        def rec(tick, state, cmd, cs):
+            T = mk.relative_pose(s.arm_a, state.q[:6], s.T_world_ba, s.arm_b, state.q[6:], s.T_world_bb)
+            errs.append(float(np.linalg.norm(np.asarray(T)[:3, 3] - P_R)))
+
+        rep = hw.run_fixed_rate(policy, robot, 0, config=hw.LoopConfig(rate_hz=100, max_ticks=300),
+                                clock=pair.clock, on_tick=rec)
+        assert rep.fault is None and rep.ticks == 300  # no recompilation, no watchdog trip
+        worst[label] = max(errs)
+    assert worst["slow_jaco"] < 5.1e-3
+    assert worst["slow_jaco"] > 1.5 * worst["equal"]

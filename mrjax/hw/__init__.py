@@ -15,6 +15,7 @@ of this release: each needs its vendor SDK, which is not on PyPI.
 
 from mrjax.hw._interface import ArmInterface, CombinedArm, JointState
 from mrjax.hw._loop import LoopConfig, LoopReport, MonotonicClock, clamp_command, run_fixed_rate
+from mrjax.hw._policy import base_pose, controller_policy
 from mrjax.hw._sim import SimArmPair, SimClock
 
 __all__ = [
@@ -25,6 +26,8 @@ __all__ = [
     "LoopReport",
     "MonotonicClock",
     "SimArmPair",
+    "base_pose",
+    "controller_policy",
     "SimClock",
     "clamp_command",
     "run_fixed_rate",

@@ -171,7 +171,10 @@ def run_fixed_rate(
     t_start = clock.now()
     try:
         t0 = time.perf_counter()
-        cmd, _ = controller(controller_state, np.asarray(state.q), np.asarray(state.qdot), 0.0)
+        # Two warm-up calls: the second sees the state type the controller returns
+        # (e.g. a Python int in, an int32 array out), so both variants are compiled.
+        cmd, cs1 = controller(controller_state, np.asarray(state.q), np.asarray(state.qdot), 0.0)
+        cmd, _ = controller(cs1, np.asarray(state.q), np.asarray(state.qdot), 0.0)
         jax.block_until_ready(cmd)
         report.compile_s = time.perf_counter() - t0
     except Exception as e:  # noqa: BLE001
