@@ -61,6 +61,9 @@ def run(quick: bool) -> dict:
         step(qs[0], ref).block_until_ready()
         t_compile = time.perf_counter() - t0
         s_ctrl = _step_samples(step, [(q, ref) for q in qs], n_calls)
+        # ahead-of-time compiled executable (what a fixed-rate loop should hold): less dispatch overhead
+        step_aot = step.lower(qs[0], ref).compile()
+        s_aot = _step_samples(step_aot, [(q, ref) for q in qs], n_calls)
 
         # QP differential IK with the same tasks
         import quadprog
@@ -102,6 +105,9 @@ def run(quick: bool) -> dict:
         pc, pq = percentiles(s_ctrl * 1e6), percentiles(s_qp * 1e6)
         rows.append(dict(what="controller step (8.6), jit, CPU", size="13 DoF, batch 1", dtype=dtype, figure=pc["p50"], unit="us p50", baseline=pq["p50"], ratio=pq["p50"] / pc["p50"]))
         rows.append(dict(what="controller step (8.6), jit, CPU", size="13 DoF, batch 1", dtype=dtype, figure=pc["p99"], unit="us p99 (target <= 100)", baseline=pq["p99"], ratio=pq["p99"] / pc["p99"]))
+        pa = percentiles(s_aot * 1e6)
+        rows.append(dict(what="controller step (8.6), AOT-compiled executable, CPU", size="13 DoF, batch 1", dtype=dtype, figure=pa["p50"], unit="us p50", baseline=pq["p50"], ratio=pq["p50"] / pa["p50"]))
+        rows.append(dict(what="controller step (8.6), AOT-compiled executable, CPU", size="13 DoF, batch 1", dtype=dtype, figure=pa["p99"], unit="us p99 (target <= 100)", baseline=pq["p99"], ratio=pq["p99"] / pa["p99"]))
         rows.append(dict(what="step compile time", size="13 DoF", dtype=dtype, figure=t_compile, unit="s", baseline="", ratio=""))
         notes.append(f"baseline = QP differential IK (quadprog) with the same tasks, incl. the same jitted kinematics; max |qdot_QP - qdot_ctrl| on a limit-free state: {diff:.2e} rad/s (the QP weights, the controller prioritises the world task).")
 
