@@ -196,8 +196,10 @@ def _metric_spec(metric, dtype):
         m = metric.lower()
         if m in ("epsilon", "epsilon_l1", "eps", "l1"):
             return "epsilon", "L1", None, "epsilon_L1"
-        if m in ("epsilon_linf", "linf"):
+        if m in ("epsilon_linf", "linf"):  # (3.12): each finger's forces sum to <= 1 (zero force allowed)
             return "epsilon", "Linf", None, "epsilon_Linf"
+        if m in ("epsilon_linf_sum", "linf_sum"):  # (3.13) read literally: Minkowski sum of the edge sets
+            return "epsilon", "Linf_sum", None, "epsilon_Linf_sum"
         from mrjax.quality._tasks import TASK_NAMES, load_task
 
         if metric in TASK_NAMES:
@@ -297,7 +299,9 @@ def tuple_table(
     (module docstring) and the metric is exact:
 
     - ``metric="epsilon"``: C-epsilon (3.22), L1 (the union hull);
-      ``"epsilon_Linf"``: the L-infinity variant (3.12)-(3.13) on the union of contacts;
+      ``"epsilon_Linf"``: the L-infinity variant (3.12) on the union of contacts
+      (each finger's forces sum to at most 1); ``"epsilon_Linf_sum"``: (3.13)
+      read literally (Minkowski sum of the edge sets, no zero force);
     - a task (``"T1"``..``"T6"``, a ``Task`` or Q vertices ``(K, 6)``): CQ (3.23),
       ``|d-_Q|`` inside and 0 where not force closure; ``signed=True`` gives the
       signed Q-distance (``-d+`` outside) instead.
