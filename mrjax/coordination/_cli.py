@@ -1,4 +1,8 @@
-"""``mrjax experiment 1|2|3|4|5`` and ``mrjax sweep`` (registered by mrjax.cli)."""
+"""``mrjax experiment 1|2|3|4|5`` and ``mrjax sweep`` (registered by mrjax.cli).
+
+``mrjax experiment k`` builds its tables from the grasp pipeline (planner, closing,
+exact qualities; :mod:`mrjax.coordination._pipeline`); ``--synthetic`` uses the planar world.
+"""
 
 from __future__ import annotations
 
@@ -18,11 +22,11 @@ def _experiment(args) -> int:
     from mrjax.coordination._experiments import run_experiment
     from mrjax.coordination._observe import ObservationNoise
 
-    if not args.synthetic:
-        print("mrjax experiment: tables from the MJX grasp pipeline are not wired into the runners yet; "
-              "rerun with --synthetic (planar world with exact qhull ε / Q tables)", file=sys.stderr)
-        return 2
     kwargs = {"out": args.out, "ps": args.ps}
+    if not args.synthetic:
+        from mrjax.coordination._pipeline import PipelineTables
+
+        kwargs["tables_fn"] = PipelineTables(backend=args.backend, scanned=args.scanned, verbose=not args.quiet)
     if args.n is not None:
         kwargs["n_hypotheses"] = args.n
     if args.sigma_pos or args.sigma_rot:
@@ -67,7 +71,12 @@ def register(subparsers) -> None:
     """Add ``experiment`` and ``sweep`` to the ``mrjax`` command line."""
     p = subparsers.add_parser("experiment", help="rerun an experiment of Ch. 5.2 (Tables 5.1-5.8)")
     p.add_argument("number", type=int, choices=[1, 2, 3, 4, 5])
-    p.add_argument("--synthetic", action="store_true", help="use the synthetic planar world's exact tables")
+    p.add_argument("--synthetic", action="store_true",
+                   help="use the synthetic planar world's exact tables instead of the grasp pipeline")
+    p.add_argument("--backend", default="mujoco", choices=("mujoco", "mujoco-mp", "mjx"),
+                   help="grasp closing backend of the pipeline (default mujoco: MuJoCo C, no MJX compile)")
+    p.add_argument("--scanned", action="store_true", help="pipeline: use the scanned (imprecise) object models")
+    p.add_argument("--quiet", action="store_true", help="pipeline: no per-closing progress lines")
     p.add_argument("--out", default="mrjax_out", help="output folder (default mrjax_out)")
     p.add_argument("--n", type=int, default=None, help="hypotheses per hand (default: as in the dissertation)")
     p.add_argument("--ps", type=float, default=0.5, help="probability of success PS of (4.10)")
