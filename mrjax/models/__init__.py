@@ -24,4 +24,11 @@ def list_objects(**kwargs) -> list[str]:
     return _list(**kwargs)
 
 
-__all__ = ["load_hand", "load_object", "list_objects"]
+def list_hands() -> list[str]:
+    """Names accepted by :func:`load_hand`."""
+    from mrjax.models._hands import list_hands as _list
+
+    return _list()
+
+
+__all__ = ["list_hands", "list_objects", "load_hand", "load_object"]

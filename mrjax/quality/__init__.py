@@ -36,10 +36,19 @@ __all__ = [
 ]
 
 # Tables, Q-distance and tasks (added by the lead; keep below the kernel exports).
-from mrjax.quality._qdistance import QDistanceInfo, q_distance, q_distance_info  # noqa: E402
+from mrjax.quality._lp import LPSolution, solve_lp, solve_lp_batch  # noqa: E402
+from mrjax.quality._qdistance import QDistanceInfo, check_q_vertices, q_distance, q_distance_info  # noqa: E402
 from mrjax.quality._tables import pair_table, single_table, tuple_table  # noqa: E402
 from mrjax.quality._table import QualityTable  # noqa: E402
-from mrjax.quality._tasks import TASK_NAMES, Task, load_task  # noqa: E402
+from mrjax.quality._tasks import (  # noqa: E402
+    DEFAULT_BASE_RADIUS,
+    TASK_NAMES,
+    Task,
+    cross_polytope,
+    load_task,
+    task_q_set,
+    task_wrenches,
+)
 
 
 def list_tasks() -> list[str]:
@@ -48,6 +57,14 @@ def list_tasks() -> list[str]:
 
 
 __all__ += [
+    "DEFAULT_BASE_RADIUS",
+    "LPSolution",
+    "check_q_vertices",
+    "cross_polytope",
+    "solve_lp",
+    "solve_lp_batch",
+    "task_q_set",
+    "task_wrenches",
     "QDistanceInfo",
     "QualityTable",
     "TASK_NAMES",
