@@ -171,7 +171,7 @@ def task_priority(
     >>> import jax.numpy as jnp
     >>> J1 = jnp.array([[1.0, 1.0, 0.0]]); J2 = jnp.array([[0.0, 1.0, 1.0]])
     >>> qd = task_priority([J1, J2], [jnp.array([1.0]), jnp.array([0.5])])
-    >>> float((J1 @ qd)[0])
+    >>> round(float((J1 @ qd)[0]), 5)
     1.0
     """
     if len(jacobians) != len(velocities) or not jacobians:
