@@ -1,0 +1,125 @@
+"""Pipeline table provider: planner -> MuJoCo C closing -> quality_tables -> approaches.
+
+Small (4 hypotheses per hand, backend "mujoco") so it fits the CI budget; references are
+independent: qhull on the union of the two grasps' primitive wrenches with the combined
+torque scale (3.20)-(3.22), per-grasp force closure by qhull, and the Table 5.6 friction
+exchange checked by the monotonicity of ε in μ.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy.spatial import ConvexHull, QhullError
+
+from mrjax import coordination as mco
+from mrjax import quality as mq
+from mrjax._errors import InputError
+from mrjax.coordination._pipeline import OBJECT_NAMES, PipelineTables, with_friction
+from mrjax.sim import hand_collisions
+
+N = 4
+
+
+@pytest.fixture(scope="module")
+def provider():
+    return PipelineTables(backend="mujoco")
+
+
+def _raw_wrenches(gs, i):
+    """(W, 6) unmasked force / moment (c x v, unscaled) wrenches of grasp i, and its contact points."""
+    ws = mq.primitive_wrenches(gs.contacts, torque_scale=1.0)
+    m = np.asarray(ws.mask[i])
+    pts = np.asarray(gs.contacts.points[i])[np.asarray(gs.contacts.mask[i])]
+    return np.asarray(ws.w[i])[m], pts
+
+
+def _qhull_eps(w):
+    try:
+        h = ConvexHull(w)
+    except QhullError:  # degenerate (flat) wrench set: origin not interior
+        return 0.0
+    return max(0.0, float((-h.equations[:, -1]).min()))
+
+
+def test_pipeline_tables_against_qhull(provider):
+    t = provider("household5", ["barrett", "jaco"], N)
+    gb, gj = provider.grasps("household5", "barrett", N), provider.grasps("household5", "jaco", N)
+    assert provider.grasps("household5", "barrett", N) is gb  # closings are cached per (obj, hand, n)
+    assert provider("household5", ["barrett", "jaco"], N) is t
+    assert t.source == "pipeline" and t.names == ("barrett", "jaco") and t.sizes == (gb.n, gj.n)
+    assert np.asarray(gb.contacts.mu)[np.asarray(gb.contacts.mask)] == pytest.approx(0.4)
+    assert np.asarray(gj.contacts.mu)[np.asarray(gj.contacts.mask)] == pytest.approx(1.0)
+
+    ok = [np.asarray(gb.ok), np.asarray(gj.ok)]
+    # Validity (3.21): closed and force closure of the grasp alone (qhull: origin strictly inside).
+    v = [np.array([o[i] and _qhull_eps(_raw_wrenches(g, i)[0]) > 1e-9 for i in range(g.n)])
+         for g, o in zip((gb, gj), ok)]
+    np.testing.assert_array_equal(np.asarray(t.valid), v[0][:, None] & v[1][None, :])
+    assert np.allclose(np.asarray(t.single[0])[~ok[0]], 0.0)
+
+    # True cooperative ε (3.22): qhull on the union with one λ = furthest contact of both grasps (3.20).
+    for x in range(gb.n):
+        for y in range(gj.n):
+            wb, pb = _raw_wrenches(gb, x)
+            wj, pj = _raw_wrenches(gj, y)
+            w = np.concatenate([wb, wj])
+            lam = np.linalg.norm(np.concatenate([pb, pj]), axis=-1).max()
+            w[:, 3:] /= lam
+            assert float(t.true[x, y]) == pytest.approx(_qhull_eps(w), abs=1e-7), (x, y)
+
+    # Feasibility: both valid and the real hands do not collide.
+    coll = np.asarray(hand_collisions(provider.hand("barrett"), gb, provider.hand("jaco"), gj,
+                                      provider.object("household5")))
+    np.testing.assert_array_equal(np.asarray(t.collision), coll)
+    np.testing.assert_array_equal(np.asarray(t.feasible), v[0][:, None] & v[1][None, :] & ~coll)
+
+    # CZ is the optimum over feasible pairs; every approach picks a feasible pair and is <= CZ.
+    feas = np.asarray(t.feasible)
+    p = mco.plan_all(t).as_dict()
+    if feas.any():
+        assert p["CZ"]["quality"] == pytest.approx(float(np.asarray(t.true)[feas].max()))
+    for name, r in p.items():
+        if r["ok"]:
+            assert feas[tuple(r["choice"])], name
+            assert r["quality"] <= p["CZ"]["quality"] + 1e-12, name
+            assert r["quality"] == pytest.approx(float(np.asarray(t.true)[tuple(r["choice"])]))
+
+
+def test_friction_exchange_raises_barrett_epsilon(provider):
+    """Table 5.6: the same grasps with the Barrett's μ 0.4 raised to the Jaco's 1.0 have larger
+    friction cones (same contacts, same torque scale), so no cooperative ε can drop."""
+    from mrjax.quality._tables import tuple_table
+
+    orig = provider("household5", ["barrett", "jaco"], N)
+    gb, gj = provider.grasps("household5", "barrett", N), provider.grasps("household5", "jaco", N)
+    g1 = with_friction(gb, 1.0)
+    assert np.all(np.asarray(g1.contacts.mu) == 1.0) and np.asarray(gb.contacts.mu).max() == pytest.approx(0.4)
+    np.testing.assert_array_equal(np.asarray(g1.contacts.points), np.asarray(gb.contacts.points))
+    exch = tuple_table([mq.primitive_wrenches(g.contacts) for g in (g1, gj)], "epsilon")
+    q0, q1 = np.asarray(orig.true), np.asarray(exch.value)
+    assert np.all(q1 >= q0 - 1e-9)
+    assert np.any(q1 > q0 + 1e-6)  # some grasp pair is strictly better with more friction
+
+
+def test_provider_boundary():
+    assert OBJECT_NAMES["household3"] == "object3"
+    with pytest.raises(InputError, match="backend"):
+        PipelineTables(backend="gpu")
+    tf = PipelineTables(backend="mujoco")
+    with pytest.raises(InputError, match="task"):
+        tf("box", ["barrett", "barrett"], 2, metric="q")
+    with pytest.raises(InputError, match="friction"):
+        tf("box", ["barrett", "barrett"], 2, friction=[1.0])
+
+
+def test_cli_pipeline_is_default():
+    import argparse
+
+    from mrjax.coordination._cli import register
+
+    ap = argparse.ArgumentParser()
+    register(ap.add_subparsers())
+    a = ap.parse_args(["experiment", "1"])
+    assert not a.synthetic and a.backend == "mujoco"
+    assert ap.parse_args(["experiment", "3", "--backend", "mjx", "--synthetic"]).backend == "mjx"
