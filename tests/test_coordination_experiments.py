@@ -153,7 +153,9 @@ def test_cli_experiment_and_sweep(tmp_path, capsys):
     out = json.loads(capsys.readouterr().out)
     assert out["source"] == "synthetic"
     assert (tmp_path / "experiment_4" / "table.md").exists()
-    assert main(["experiment", "1", "--out", str(tmp_path)]) == 2  # pipeline tables not wired: says so
+    with pytest.raises(SystemExit) as e:  # the pipeline is the default; its backend is validated by argparse
+        main(["experiment", "1", "--backend", "warp", "--out", str(tmp_path)])
+    assert e.value.code == 2
     sw = tmp_path / "sweep"
     rc = main(["sweep", "--objects", "box", "--hands", "BB,BJ,JB", "--n", "8", "--ps", "0,0.5", "--sigma-pos",
                "0,0.05", "--seeds", "2", "--chunk", "8", "--out", str(sw), "--quiet"])
