@@ -124,6 +124,9 @@ def render() -> str:
         "against a baseline measured in the same run on the same machine.",
         "",
     ]
+    preface = ROOT / "benchmarks" / "PREFACE.md"
+    if preface.exists():
+        lines += [preface.read_text().strip(), ""]
     by_bench: dict[str, list[dict]] = {}
     for r in results:
         by_bench.setdefault(r["benchmark"], []).append(r)
@@ -139,7 +142,8 @@ def render() -> str:
             lines.append("")
             rows = r.get("rows", [])
             if rows:
-                cols: list[str] = []
+                first = ["what", "size", "dtype", "figure", "unit", "baseline", "ratio"]
+                cols = [c for c in first if any(c in row for row in rows)]
                 for row in rows:
                     for k in row:
                         if k not in cols:
