@@ -244,9 +244,10 @@ def _kernel(kind: str, norm: str, n_contacts: int, buffers, signed: bool):
 
 
 def _recompute_uncertified(out, ws_list, kind, norm, U, lam, signed, buffers):
-    """Recompute the cells a fixed-buffer kernel could not certify, with larger buffers."""
-    from mrjax.quality._epsilon import epsilon_kernel
+    """Recompute the cells a fixed-buffer kernel could not certify, with 2x then 4x buffers.
 
+    Reuses the cached chunk evaluator of :func:`_chunk_fn` on the listed cells only.
+    """
     bad = np.argwhere(~np.asarray(out["certified"]))
     if bad.size == 0 or (kind == "q" and signed):
         return out
@@ -254,19 +255,9 @@ def _recompute_uncertified(out, ws_list, kind, norm, U, lam, signed, buffers):
     for k in (2, 4):
         if bad.size == 0:
             break
-        big = buffers.scaled(k)
-
-        @jax.jit
-        def redo(ws_tuple, idx, U):
-            def one(col):
-                w, mask, cidx = _combine(ws_tuple, [col[r] for r in range(len(ws_list))], *lam)
-                r = epsilon_kernel(w, mask, cidx, U, n_contacts=n_contacts, norm=norm, buffers=big)
-                return r.value, r.force_closure, r.certified
-
-            return jax.vmap(one, in_axes=1)(idx)
-
-        v, fc, cert = redo(tuple(ws_list), jnp.asarray(bad.T, jnp.int32), U)
-        v, fc, cert = np.asarray(v), np.asarray(fc), np.asarray(cert)
+        fn = _chunk_fn(_kernel(kind, norm, n_contacts, buffers.scaled(k), False), len(ws_list))
+        res = fn(tuple(ws_list), jnp.asarray(bad.T, jnp.int32), U, lam)
+        v, fc, cert = (np.asarray(res[key]) for key in ("value", "force_closure", "certified"))
         for n, cell in enumerate(map(tuple, bad)):
             if cert[n]:
                 out["value"][cell] = v[n]
