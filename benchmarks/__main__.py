@@ -4,6 +4,13 @@
     python -m benchmarks quality control # only these (name after 'bench_')
     python -m benchmarks --quick         # small sizes (smoke run)
     python -m benchmarks --render        # only re-render BENCHMARKS.md
+    python -m benchmarks --pin 1 control # pinned to one core, as a real-time loop is run
+
+On a CPU, XLA splits every operation larger than ~32k elements over its thread pool;
+on a small machine the hand-off costs ~0.1 ms per operation, which dominates
+latency-bound kernels (one controller step, one coordination decision). ``--pin N``
+restricts the process to its first N cores *before* JAX starts, so XLA sizes its pool
+to them (what ``taskset -c 0`` does); results are stored as a separate machine entry.
 """
 
 from __future__ import annotations
@@ -23,7 +30,16 @@ def main(argv=None) -> int:
     ap.add_argument("--quick", action="store_true", help="small sizes for a smoke run")
     ap.add_argument("--render", action="store_true", help="only render BENCHMARKS.md from stored results")
     ap.add_argument("--x64", action="store_true", help="enable jax_enable_x64 for the run")
+    ap.add_argument("--pin", type=int, default=0, metavar="N",
+                    help="restrict the process to its first N CPU cores before JAX starts (latency runs)")
     args = ap.parse_args(argv)
+    if args.pin:
+        import os
+
+        cores = sorted(os.sched_getaffinity(0))
+        if args.pin < 1 or args.pin > len(cores):
+            ap.error(f"--pin: expected 1..{len(cores)} cores, got {args.pin}")
+        os.sched_setaffinity(0, cores[: args.pin])
     if args.x64:
         import jax
 
@@ -34,7 +50,7 @@ def main(argv=None) -> int:
         failed = []
         for name in names:
             mod = importlib.import_module(f"benchmarks.bench_{name}")
-            cmd = "python -m benchmarks " + " ".join(([name]) + (["--quick"] if args.quick else []) + (["--x64"] if args.x64 else []))
+            cmd = "python -m benchmarks " + " ".join(([name]) + (["--quick"] if args.quick else []) + (["--x64"] if args.x64 else []) + ([f"--pin {args.pin}"] if args.pin else []))
             print(f"== {name}", flush=True)
             try:
                 res = mod.run(quick=args.quick)
@@ -46,6 +62,8 @@ def main(argv=None) -> int:
                 print(res)
                 continue
             print("saved", _harness.save(name, res, cmd), flush=True)
+            for row in res.get("rows", []):
+                print("  ", row, flush=True)
         if failed:
             print("failed:", ", ".join(failed), file=sys.stderr)
     _harness.render()

@@ -46,7 +46,14 @@ def machine_label() -> str:
                     break
     except OSError:
         pass
-    return f"CPU {cpu} ({os.cpu_count()} cores)"
+    label = f"CPU {cpu} ({os.cpu_count()} cores)"
+    try:
+        n_aff = len(os.sched_getaffinity(0))
+    except (AttributeError, OSError):
+        n_aff = os.cpu_count()
+    if n_aff and os.cpu_count() and n_aff < os.cpu_count():
+        label += f", pinned to {n_aff} core{'s' if n_aff > 1 else ''}"
+    return label
 
 
 def slug(s: str) -> str:

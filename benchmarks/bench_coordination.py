@@ -89,10 +89,9 @@ def run(quick: bool) -> dict:
 
     t2 = _random_tables(rng, (395, 395), dtype)
     err2 = jnp.zeros((2, 2, 6), dtype)
-    n_terms = _approaches.AUTO_TERMS  # what plan / plan_all run
 
     def kernel2():
-        return jax.block_until_ready(_approaches._kernel_all(t2, jnp.asarray(ps, dtype), err2, 0.05, n_terms=n_terms))
+        return jax.block_until_ready(_approaches._kernel_all(t2, jnp.asarray(ps, dtype), err2, 0.05))
 
     T = {
         "single": [np.asarray(s) for s in t2.single],
@@ -113,26 +112,35 @@ def run(quick: bool) -> dict:
 
     def de_only():
         return jax.block_until_ready(
-            _approaches._kernel_some(t2, jnp.asarray(ps, dtype), err2, 0.05, approaches=("DE",), n_terms=n_terms)
+            _approaches._kernel_some(t2, jnp.asarray(ps, dtype), err2, 0.05, approaches=("DE",))
         )
 
     td = timeit(de_only, repeat=repeat, number=3 if quick else 10, warmup=2)
     rows.append(dict(what="DE alone, 2 robots (jit kernel)", size="|G|=395", dtype="float32",
                      figure=td["median"] * 1e3, unit="ms"))
 
+    from mrjax.coordination._tables import sorted_completions
+
+    own_np = [np.asarray(o[0]) for o in t2.own]
+    srt = jax.jit(lambda a, b: (sorted_completions(a), sorted_completions(b)))
+    ts = timeit(lambda: jax.block_until_ready(srt(*own_np)), repeat=repeat, number=1, warmup=2)
+    rows.append(dict(what="sort once per table: both robots' own rows for DE (jnp.sort)", size="|G|=395",
+                     dtype="float32", figure=ts["median"] * 1e3, unit="ms"))
+
     g3 = 40 if quick else 100
     t3 = _random_tables(rng, (g3, g3, g3), dtype)
     err3 = jnp.zeros((3, 3, 6), dtype)
 
     def kernel3():
-        return jax.block_until_ready(_approaches._kernel_all(t3, jnp.asarray(ps, dtype), err3, 0.05, n_terms=n_terms))
+        return jax.block_until_ready(_approaches._kernel_all(t3, jnp.asarray(ps, dtype), err3, 0.05))
 
     t = timeit(kernel3, repeat=3 if quick else 10, number=1, warmup=1)
     rows.append(dict(what="all nine approaches, 3 robots given the tensors (jit kernel)",
                      size=f"|G|={g3} ({g3 ** 3:.0e} triples)", dtype="float32", figure=t["median"] * 1e3, unit="ms"))
     notes = (
         "Kernel: `mrjax.coordination.plan_all`'s jitted kernel (all nine approaches, exact observation, PS = 0.5; "
-        "DE sums the top-K completions with K from `de_terms`, tail below float32 rounding). Baseline: a "
+        "DE sums every completion exactly, from the row-sorted own tables that `tables_from_arrays` builds once "
+        "(`own_sorted`; its cost is the 'sort once per table' row). Baseline: a "
         "vectorised NumPy implementation of the same nine approaches for two robots (full row sort for DE), "
         "checked to return the same choices. Tables are random with 20% pairwise collisions. The dissertation "
         "reports 2-20 ms per decision for 395 hypotheses (Ch. 6.3)."

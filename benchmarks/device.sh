@@ -14,9 +14,14 @@ fi
 export PYTHONUNBUFFERED=1 MUJOCO_GL=disable
 names=${*:-epsilon qdistance tables coordination sim offline control kinematics}
 nvidia-smi --query-gpu=name,memory.total --format=csv 2>/dev/null
+python3 -c "import jax, scipy, mujoco, mujoco.mjx, trimesh; print('jax', jax.__version__, jax.devices(), 'mujoco', mujoco.__version__, 'scipy', scipy.__version__)"
+log=${OUT:-/tmp}/device_log.txt
 for n in $names; do
   lim=${LIMIT_S:-150}
-  echo "== $n (limit ${lim}s)"
-  timeout "$lim" python3 -m benchmarks "$n" 2>&1 | tail -n 40
+  echo "== $n (limit ${lim}s)" | tee -a "$log"
+  timeout "$lim" python3 -m benchmarks "$n" >>"$log" 2>&1
+  echo "rc $? $(date +%T)" | tee -a "$log"
+  grep -E "figure|saved|Error|error" "$log" | tail -n 3
+  # the device tool returns at most 8 files: one tar of every result, refreshed after each benchmark
+  if [ -n "${OUT:-}" ]; then tar cf "$OUT/results.tar" benchmarks/results/*.json BENCHMARKS.md 2>/dev/null; fi
 done
-if [ -n "${OUT:-}" ]; then cp benchmarks/results/*.json BENCHMARKS.md "$OUT"/ 2>/dev/null; fi

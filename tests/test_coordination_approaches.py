@@ -444,18 +444,30 @@ def test_bad_inputs_raise():
         mco.tables_from_arrays([q, q], [pair, pair], pair * np.nan)
 
 
-def test_de_top_k_equals_full_sort():
-    """PS >= 0.4 sums only the best de_terms completions: same decisions as the full sort (4.10)."""
-    t = random_tables(11, (80, 6), p_coll=0.1)
-    assert mco.de_terms(_approaches.PS_FLOOR, np.float64) < 80
-    for ps in (0.2, 0.5, 0.9):
-        c_auto, q_auto, _, _ = (np.asarray(a) for a in _approaches._kernel_all(
-            t, ps, np.zeros((2, 2, 6)), 0.05, n_terms=_approaches.AUTO_TERMS))
-        c_full, q_full, _, _ = kernel_plans(t, ps, np.zeros((2, 2, 6)), 0.05)
-        np.testing.assert_array_equal(c_auto, c_full)
-    # The DE leader score itself agrees to rounding with the unnormalised reference sum.
-    own = np.asarray(t.own[0][0])
-    ref = ref_score("E", np.asarray(t.single[0]), [own], [], 0.5)
-    w_sum = 1 - 0.5 ** own.shape[1]
-    got = np.asarray(_approaches._scores("E", t.single[0], t.own[0], (), 0.5, _approaches.AUTO_TERMS))
-    np.testing.assert_allclose(got * w_sum, ref, rtol=1e-13, atol=1e-15)
+def test_de_presorted_completions_equal_in_kernel_sort():
+    """DE reads the completions sorted once at table build (own_sorted): same scores and
+    decisions as sorting inside the kernel, for every PS, for 2 and 3 robots, and after
+    permute_robots (4.10)."""
+    import dataclasses
+
+    for sizes in ((80, 6), (7, 6, 5)):
+        t = random_tables(11, sizes, p_coll=0.1)
+        n = len(sizes)
+        assert len(t.own_sorted) == n and all(len(s) == n - 1 for s in t.own_sorted)
+        unsorted = dataclasses.replace(t, own_sorted=())
+        for tt in (t, mco.permute_robots(t, list(range(n))[::-1])):
+            for ps in (0.0, 0.2, 0.5, 0.9, 1.0):
+                c_pre, q_pre, _, _ = kernel_plans(tt, ps, np.zeros((n, n, 6)), 0.05)
+                c_srt, q_srt, _, _ = kernel_plans(dataclasses.replace(tt, own_sorted=()), ps, np.zeros((n, n, 6)), 0.05)
+                np.testing.assert_array_equal(c_pre, c_srt)
+                np.testing.assert_array_equal(q_pre, q_srt)
+        # Scores at every grasp position agree with the unnormalised reference sum (4.10).
+        own = [np.asarray(o) for o in t.own[0]]
+        for prefix in ([], [1], [1, 2])[: n - 1]:
+            ref = ref_score("E", np.asarray(t.single[0]), own, prefix, 0.5)
+            w_sum = 1 - 0.5 ** (sizes[0] ** (n - 1 - len(prefix)))
+            pre = tuple(np.int32(p) for p in prefix)
+            got = np.asarray(_approaches._scores("E", t.single[0], t.own[0], pre, 0.5, t.own_sorted[0]))
+            got_u = np.asarray(_approaches._scores("E", unsorted.single[0], unsorted.own[0], pre, 0.5))
+            np.testing.assert_allclose(got * w_sum, ref, rtol=1e-13, atol=1e-15)
+            np.testing.assert_allclose(got, got_u, rtol=1e-14, atol=1e-15)

@@ -5,7 +5,7 @@
 - ``APPROACHES``: CZ (4.1-4.2), DIB, DI, DA, DE (4.3-4.11), SDIB, SDI, SDA, SDE (4.12-4.19).
 """
 
-from mrjax.coordination._approaches import APPROACHES, Plans, de_terms, de_weights, plan, plan_all, plan_batch
+from mrjax.coordination._approaches import APPROACHES, Plans, de_weights, plan, plan_all, plan_batch
 from mrjax.coordination._observe import ObservationNoise, nearest_hypothesis, sample_observation_noise
 from mrjax.coordination._tables import CoordinationTables, permute_robots, quality_tables, tables_from_arrays
 
@@ -14,7 +14,6 @@ __all__ = [
     "CoordinationTables",
     "ObservationNoise",
     "Plans",
-    "de_terms",
     "de_weights",
     "nearest_hypothesis",
     "permute_robots",

@@ -25,10 +25,9 @@ grasps, all own-embodiment tables are robot k's):
   decreasing own quality (the remaining robots take the best executable completion, each
   candidate executable with probability PS). The weights are divided by their sum
   1−(1−PS)^M (M completions, the same for every x), which leaves the argmax unchanged and
-  makes PS = 0 exactly DA and PS = 1 exactly max_c. For PS >= 0.4 only the K best
-  completions are summed (``lax.top_k``), K from :func:`de_terms` so that the neglected
-  tail is below floating-point rounding (a full sort of every row costs ~10x more on a
-  CPU); smaller PS take the full sort (``lax.cond``, one compiled kernel for every PS).
+  makes PS = 0 exactly DA and PS = 1 exactly max_c. The sorted completions are part of
+  the tables (``CoordinationTables.own_sorted``, sorted once when the tables are built:
+  they depend on the table alone), so the decision sums every term, exactly, for every PS.
 
 Decentralized (D*): ẑ_j = the observer's nearest own hypothesis to its noisy observation
 of robot j's executed palm pose (see ``_observe``).
@@ -51,7 +50,6 @@ Batch convention: the kernel is written for one problem; ``plan_batch`` lifts it
 from __future__ import annotations
 
 import dataclasses
-import functools
 from typing import Optional
 
 import jax
@@ -138,33 +136,12 @@ def de_weights(m: int, ps, dtype):
     return w
 
 
-# plan/plan_all: one compiled kernel for every PS; PS >= PS_FLOOR sums the top
-# de_terms(PS_FLOOR) completions, smaller PS take the full sort (lax.cond).
-PS_FLOOR = 0.4
-AUTO_TERMS = -1
-
-
-def de_terms(ps_min: float, dtype) -> int:
-    """Number of sorted completions the DE sum (4.10) needs to floating-point accuracy.
-
-    The neglected tail Σ_{j>K} w_j Q(x, w_j) is at most (1−PS)^K · max|Q| / (1−(1−PS)^M);
-    K is the smallest integer with (1−PS_min)^K <= eps/8 of ``dtype``, so the truncated
-    score equals the full one up to rounding (0 = use every completion, e.g. PS = 0).
-    """
-    ps_min = float(ps_min)
-    if ps_min <= 0.0:
-        return 0
-    if ps_min >= 1.0:
-        return 1
-    eps = float(np.finfo(np.dtype(dtype)).eps)
-    return max(1, int(np.ceil(np.log(eps / 8.0) / np.log1p(-ps_min))))
-
-
-def _scores(kind: str, single, own, prefix, ps, n_terms: int = 0):
+def _scores(kind: str, single, own, prefix, ps, own_sorted=()):
     """Score of every own hypothesis of a robot at grasp position len(prefix).
 
     ``own`` is the robot's tuple of own tables of orders 2..N; ``prefix`` the modelled
-    earlier grasps (indices into the robot's own set).
+    earlier grasps (indices into the robot's own set); ``own_sorted`` the robot's sorted
+    completions per position (empty: sort here).
     """
     n = len(own) + 1
     k = len(prefix)
@@ -179,30 +156,17 @@ def _scores(kind: str, single, own, prefix, ps, n_terms: int = 0):
     rows = full.reshape(full.shape[0], -1)
     if kind == "A":
         return jnp.mean(rows, axis=1)  # (4.8)
-    m = rows.shape[1]
-    w = de_weights(m, ps, rows.dtype)
-
-    def full(_):
-        srt = -jnp.sort(-rows, axis=1)  # decreasing: Q(x, w_1) >= Q(x, w_2) >= ...
-        return srt @ w  # (4.10)
-
-    def top(k):
-        return lambda _: jax.lax.top_k(rows, k)[0] @ w[:k]  # (4.10), tail below rounding (de_terms)
-
-    if n_terms == AUTO_TERMS:
-        k = de_terms(PS_FLOOR, rows.dtype)
-        if k >= m:
-            return full(None)
-        return jax.lax.cond(ps >= PS_FLOOR, top(k), full, None)
-    if 0 < n_terms < m:
-        return top(n_terms)(None)
-    return full(None)
+    if own_sorted:
+        srt = own_sorted[k][pre] if pre else own_sorted[k]  # decreasing: Q(x, w_1) >= Q(x, w_2) >= ...
+    else:
+        srt = -jnp.sort(-rows, axis=1)
+    return srt @ de_weights(rows.shape[1], ps, rows.dtype)  # (4.10)
 
 
 # ----------------------------------------------------------------------------- the kernel
 
 
-def _plan_one(tables: CoordinationTables, ps, obs_error, rot_weight, approaches: tuple, n_terms: int = 0):
+def _plan_one(tables: CoordinationTables, ps, obs_error, rot_weight, approaches: tuple):
     """All requested approaches on one problem (unbatched). Returns Plans fields."""
     TRACE_COUNT["plan"] += 1
     n = tables.n_robots
@@ -212,13 +176,16 @@ def _plan_one(tables: CoordinationTables, ps, obs_error, rot_weight, approaches:
     # Leader scores of every robot on its own tables (reused by D and SD protocols).
     leader = {}
 
+    def _sorted(r):
+        return tables.own_sorted[r] if tables.own_sorted else ()
+
     def lead(kind, r):
         if (kind, r) not in leader:
-            leader[(kind, r)] = _scores(kind, tables.single[r], tables.own[r], (), ps, n_terms)
+            leader[(kind, r)] = _scores(kind, tables.single[r], tables.own[r], (), ps, _sorted(r))
         return leader[(kind, r)]
 
     def robot_scores(kind, r, prefix):
-        return lead(kind, r) if not prefix else _scores(kind, tables.single[r], tables.own[r], prefix, ps, n_terms)
+        return lead(kind, r) if not prefix else _scores(kind, tables.single[r], tables.own[r], prefix, ps, _sorted(r))
 
     results = []
     for name in approaches:
@@ -304,12 +271,12 @@ def _check_ps(ps) -> None:
         raise InputError(f"ps: expected a probability of success in [0, 1], got {ps}")
 
 
-@functools.partial(jax.jit, static_argnames=("n_terms",))
-def _kernel_all(tables, ps, obs_error, rot_weight, *, n_terms: int = 0):
-    return _plan_one(tables, ps, obs_error, rot_weight, APPROACHES, n_terms)
+@jax.jit
+def _kernel_all(tables, ps, obs_error, rot_weight):
+    return _plan_one(tables, ps, obs_error, rot_weight, APPROACHES)
 
 
-_kernel_some = jax.jit(_plan_one, static_argnames=("approaches", "n_terms"))
+_kernel_some = jax.jit(_plan_one, static_argnames=("approaches",))
 
 
 def _errors(tables, noise, key):
@@ -353,7 +320,7 @@ def plan(approach: str, tables: CoordinationTables, *, ps: float = 0.5, noise: O
     err, noise = _errors(tables, noise, key)
     dtype = tables.true.dtype
     choice, *_ = _kernel_some(
-        tables, jnp.asarray(ps, dtype), err, noise.rot_weight, approaches=names, n_terms=AUTO_TERMS
+        tables, jnp.asarray(ps, dtype), err, noise.rot_weight, approaches=names
     )
     return choice[0]
 
@@ -383,16 +350,14 @@ def plan_all(tables: CoordinationTables, *, ps: float = 0.5, noise: Optional[Obs
     _check_ps(ps)
     err, noise = _errors(tables, noise, key)
     dtype = tables.true.dtype
-    choice, q, pct, ok = _kernel_all(
-        tables, jnp.asarray(ps, dtype), err, noise.rot_weight, n_terms=AUTO_TERMS
-    )
+    choice, q, pct, ok = _kernel_all(tables, jnp.asarray(ps, dtype), err, noise.rot_weight)
     return Plans(choice=choice, quality=q, percent=pct, ok=ok)
 
 
-@functools.partial(jax.jit, static_argnames=("n_terms",))
-def plan_batch_kernel(tables, ps, obs_error, rot_weight, *, n_terms: int = 0):
+@jax.jit
+def plan_batch_kernel(tables, ps, obs_error, rot_weight):
     """jit(vmap) of the nine-approach kernel over a leading batch axis."""
-    one = lambda t, p, e, w: _plan_one(t, p, e, w, APPROACHES, n_terms)  # noqa: E731
+    one = lambda t, p, e, w: _plan_one(t, p, e, w, APPROACHES)  # noqa: E731
     return jax.vmap(one)(tables, ps, obs_error, rot_weight)
 
 
@@ -410,6 +375,5 @@ def plan_batch(tables: CoordinationTables, ps, obs_error, rot_weight) -> Plans:
     """
     tables = _check_tables(tables)
     _check_ps(ps)
-    n_terms = de_terms(float(np.min(np.asarray(ps))), tables.true.dtype)
-    choice, q, pct, ok = plan_batch_kernel(tables, ps, obs_error, rot_weight, n_terms=n_terms)
+    choice, q, pct, ok = plan_batch_kernel(tables, ps, obs_error, rot_weight)
     return Plans(choice=choice, quality=q, percent=pct, ok=ok)

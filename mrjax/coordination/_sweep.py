@@ -25,7 +25,7 @@ import numpy as np
 
 from mrjax._errors import FormatError, InputError
 from mrjax._io import atomic_write_json, atomic_write_text
-from mrjax.coordination._approaches import APPROACHES, _check_ps, _plan_one, de_terms
+from mrjax.coordination._approaches import APPROACHES, _check_ps, _plan_one
 from mrjax.coordination._tables import CoordinationTables
 
 
@@ -42,19 +42,19 @@ def stack_tables(tables: Sequence[CoordinationTables]) -> CoordinationTables:
     return jax.tree.map(lambda *a: jnp.stack(a), *tables)
 
 
-def _kernel(stacked, idx, ps, sig, keys, rot_weight, n_terms):
+def _kernel(stacked, idx, ps, sig, keys, rot_weight):
     n = len(stacked.single)
 
     def one(i, p, s, k):
         t = jax.tree.map(lambda a: a[i], stacked)
         z = jax.random.normal(k, (n, n, 6), dtype=t.true.dtype)
         scale = jnp.concatenate([jnp.full((3,), s[0]), jnp.full((3,), s[1])]).astype(t.true.dtype)
-        return _plan_one(t, p, z * scale[None, None, :], rot_weight, APPROACHES, n_terms)
+        return _plan_one(t, p, z * scale[None, None, :], rot_weight, APPROACHES)
 
     return jax.vmap(one)(idx, ps, sig, keys)
 
 
-_kernel_jit = jax.jit(_kernel, static_argnames=("n_terms",))
+_kernel_jit = jax.jit(_kernel)
 
 
 class _Progress:
@@ -155,7 +155,6 @@ def run_sweep(
     shard = jax.sharding.NamedSharding(mesh, jax.sharding.PartitionSpec("b"))
     repl = jax.sharding.NamedSharding(mesh, jax.sharding.PartitionSpec())
     stacked = jax.device_put(stacked, repl)
-    n_terms = de_terms(min(ps), dtype)
     base = jax.random.PRNGKey(0)
     results = [None] * n_chunks
     bar = _Progress(n_chunks, "sweep", progress)
@@ -178,7 +177,7 @@ def run_sweep(
         )
         args = [jax.device_put(jnp.asarray(a), shard) for a in (idx, pv.astype(dtype), sig.astype(dtype))]
         keys = jax.device_put(keys, shard)
-        choice, q, pct, ok = _kernel_jit(stacked, *args, keys, rot_weight, n_terms=n_terms)
+        choice, q, pct, ok = _kernel_jit(stacked, *args, keys, rot_weight)
         pct = np.asarray(pct)[: len(part)]
         rec = {"chunk": c, "settings": part, "percent": pct.tolist(),
                "quality": np.asarray(q)[: len(part)].tolist(), "ok": np.asarray(ok)[: len(part)].tolist()}

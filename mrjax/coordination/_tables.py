@@ -18,6 +18,12 @@ For N robots R_1..R_N (in the order in which they grasp) the tables hold:
 - ``poses[i]`` ``(G_i, 7)``: hypothesis palm poses in the object frame (position [m],
   quaternion wxyz), used by the sequential protocol to map an observed hand pose to the
   observer's nearest own hypothesis ((4.6), (4.9), (4.11)).
+- ``own_sorted[i]``: derived once when the tables are built: for every grasp position k =
+  0..N-2, robot i's order-N own table with the completions (positions k+1..N-1) sorted by
+  decreasing quality, ``(G_i,)*(k+1) + (G_i^(N-1-k),)`` — the permutation w_j of DE
+  (4.10). It depends on the table alone (not on PS or on what is observed), so the
+  on-line decision is a weighted sum instead of a sort of every row (a row sort is
+  ~10x the rest of the nine decisions on a CPU).
 
 Own-model cells that are not own-feasible are stored with the table's floor value
 (``min(0, min Q)``): a combination that cannot be executed contributes no quality to the
@@ -56,6 +62,9 @@ class CoordinationTables:
         valid: ``(G_1, ..., G_N)`` bool, (3.21) every robot's own grasp is force closure.
         force_closure: ``(G_1, ..., G_N)`` bool, the combined grasp is force closure.
         poses: per robot ``(G_i, 7)`` palm poses in the object frame.
+        own_sorted: per robot, per grasp position k = 0..N-2, the order-N own table with
+            the completions sorted decreasingly (see :func:`sorted_completions`); empty
+            means "sort inside the decision kernel".
         names: embodiment names, one per robot.
         metric: quality metric name (``"epsilon"``, ``"q_distance"``, ...).
         source: ``"synthetic"`` or ``"pipeline"`` — every report says which.
@@ -70,6 +79,7 @@ class CoordinationTables:
     valid: Bool[Array, "..."]
     force_closure: Bool[Array, "..."]
     poses: tuple
+    own_sorted: tuple = ()
     names: jdc.Static[tuple] = ()
     metric: jdc.Static[str] = "epsilon"
     source: jdc.Static[str] = "synthetic"
@@ -81,6 +91,30 @@ class CoordinationTables:
     @property
     def sizes(self) -> tuple[int, ...]:
         return tuple(int(s.shape[-1]) for s in self.single)
+
+
+def sorted_completions(own_full) -> tuple:
+    """Completions of an order-N own table sorted by decreasing quality, per grasp position.
+
+    Args:
+        own_full: ``(G,)*N`` a robot's own-embodiment table Q_Ri(x_1, ..., x_N).
+
+    Returns:
+        tuple over k = 0..N-2 of ``(G,)*(k+1) + (G^(N-1-k),)``: for the first k+1
+        indices fixed (the k modelled earlier grasps and the candidate x), every
+        completion's quality in decreasing order — Q(x, w_1) >= Q(x, w_2) >= ... of (4.10).
+
+    >>> import numpy as np
+    >>> sorted_completions(np.array([[0.25, 0.75], [0.5, 0.125]]))[0].tolist()
+    [[0.75, 0.25], [0.5, 0.125]]
+    """
+    a = jnp.asarray(own_full)
+    n, g = a.ndim, a.shape[0]
+    out = []
+    for k in range(n - 1):
+        rows = a.reshape((g,) * (k + 1) + (-1,))
+        out.append(-jnp.sort(-rows, axis=-1))
+    return tuple(out)
 
 
 def _floor(q):
@@ -289,6 +323,7 @@ def tables_from_arrays(
         valid=jnp.asarray(val),
         force_closure=jnp.asarray(fc),
         poses=tuple(pz),
+        own_sorted=tuple(sorted_completions(o[-1]) for o in owns),
         names=names,
         metric=str(metric),
         source=str(source),
@@ -322,6 +357,7 @@ def permute_robots(tables: CoordinationTables, order: Sequence[int]) -> Coordina
         valid=tr(tables.valid),
         force_closure=tr(tables.force_closure),
         poses=tuple(tables.poses[o] for o in order),
+        own_sorted=tuple(tables.own_sorted[o] for o in order) if tables.own_sorted else (),
         names=tuple(tables.names[o] for o in order),
         metric=tables.metric,
         source=tables.source,
