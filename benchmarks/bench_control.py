@@ -26,14 +26,28 @@ def _case():
     return mc.dual_arm_case("C", period=10.0)  # 1,000 steps at 100 Hz
 
 
+def _pinned() -> bool:
+    import os
+
+    try:
+        return len(os.sched_getaffinity(0)) < (os.cpu_count() or 1)
+    except (AttributeError, OSError):
+        return False
+
+
 def _step_samples(fn, args_list, n):
-    out = []
-    for i in range(n):
-        a = args_list[i % len(args_list)]
-        t0 = time.perf_counter()
-        jax.block_until_ready(fn(*a))
-        out.append(time.perf_counter() - t0)
-    return np.asarray(out)
+    """Latency samples under mrjax.hw.realtime: gc off, SCHED_FIFO when the process is pinned."""
+    from mrjax import hw
+
+    out = np.empty(n)
+    with hw.realtime(50 if _pinned() else None) as rt:
+        for i in range(n):
+            a = args_list[i % len(args_list)]
+            t0 = time.perf_counter()
+            jax.block_until_ready(fn(*a))
+            out[i] = time.perf_counter() - t0
+    _step_samples.last = rt
+    return out
 
 
 def run(quick: bool) -> dict:
@@ -102,12 +116,26 @@ def run(quick: bool) -> dict:
         # agreement of the two on a state with no active limit (informative only)
         diff = float(np.abs(qp_step(qs[0]) - np.asarray(step(qs[0], ref))).max())
 
+        # the floor of this machine: a jitted call that does nothing (dispatch + OS jitter)
+        noop = jax.jit(lambda q: q + 1).lower(qs[0]).compile()
+        s_noop = _step_samples(noop, [(q,) for q in qs], n_calls)
+        rt = _step_samples.last
         pc, pq = percentiles(s_ctrl * 1e6), percentiles(s_qp * 1e6)
         rows.append(dict(what="controller step (8.6), jit, CPU", size="13 DoF, batch 1", dtype=dtype, figure=pc["p50"], unit="us p50", baseline=pq["p50"], ratio=pq["p50"] / pc["p50"]))
         rows.append(dict(what="controller step (8.6), jit, CPU", size="13 DoF, batch 1", dtype=dtype, figure=pc["p99"], unit="us p99 (target <= 100)", baseline=pq["p99"], ratio=pq["p99"] / pc["p99"]))
         pa = percentiles(s_aot * 1e6)
         rows.append(dict(what="controller step (8.6), AOT-compiled executable, CPU", size="13 DoF, batch 1", dtype=dtype, figure=pa["p50"], unit="us p50", baseline=pq["p50"], ratio=pq["p50"] / pa["p50"]))
         rows.append(dict(what="controller step (8.6), AOT-compiled executable, CPU", size="13 DoF, batch 1", dtype=dtype, figure=pa["p99"], unit="us p99 (target <= 100)", baseline=pq["p99"], ratio=pq["p99"] / pa["p99"]))
+        pn = percentiles(s_noop * 1e6, ps=(50, 90, 99))
+        p90 = percentiles(s_aot * 1e6, ps=(90,))["p90"]
+        rows.append(dict(what="floor: a jitted no-op (q + 1), AOT, CPU", size="13", dtype=dtype, figure=pn["p99"],
+                         unit="us p99", p50=pn["p50"], p90=pn["p90"]))
+        rows.append(dict(what="controller step (8.6), AOT-compiled executable, CPU", size="13 DoF, batch 1", dtype=dtype,
+                         figure=p90, unit="us p90"))
+        notes.append(
+            f"latency samples: {n_calls} calls each, gc off; SCHED_FIFO {'on' if rt['sched_fifo'] else 'off'}"
+            f"{' (' + rt['sched_error'] + ')' if rt['sched_error'] else ''}; process cores {rt['cpus']}."
+        )
         rows.append(dict(what="step compile time", size="13 DoF", dtype=dtype, figure=t_compile, unit="s", baseline="", ratio=""))
         notes.append(f"baseline = QP differential IK (quadprog) with the same tasks, incl. the same jitted kinematics; max |qdot_QP - qdot_ctrl| on a limit-free state: {diff:.2e} rad/s (the QP weights, the controller prioritises the world task).")
 

@@ -144,6 +144,33 @@ def test_nan_state_is_a_fault():
     assert rep.fault is not None and "non-finite joint state" in rep.fault
 
 
+def test_realtime_loop_turns_gc_off_inside_and_restores_it():
+    import gc
+
+    clock = FakeClock()
+    arm = FakeArm(clock)
+    seen = []
+
+    def ctrl(s, q, qd, t):
+        seen.append(gc.isenabled())
+        return np.zeros_like(q), s
+
+    assert gc.isenabled()
+    rep = hw.run_fixed_rate(ctrl, arm, config=hw.LoopConfig(max_ticks=5, realtime=True), clock=clock)
+    assert rep.fault is None and rep.ticks == 5
+    assert rep.realtime["gc_disabled"] and not rep.realtime["sched_fifo"]
+    assert seen[:2] == [True, True] and not any(seen[2:])  # compiled outside, ticks inside
+    assert gc.isenabled()
+    # A fault inside the real-time section restores the settings too.
+    rep = hw.run_fixed_rate(_const(float("nan")), arm, config=hw.LoopConfig(max_ticks=5, realtime=True), clock=clock)
+    assert rep.fault is not None and gc.isenabled()
+    with pytest.raises(InputError, match="rt_priority"):
+        hw.LoopConfig(rt_priority=0)
+    with pytest.raises(InputError, match="priority"):
+        with hw.realtime(priority=150):
+            pass
+
+
 def test_clamp_command_matches_definition():
     rng = np.random.default_rng(0)
     for _ in range(200):

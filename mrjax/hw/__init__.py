@@ -5,7 +5,9 @@
   ros_control plugin abstracted the Jaco and the LWR4+ as a single robot).
 - :func:`run_fixed_rate` — fixed-rate loop (100 Hz default, 1 kHz capable):
   compiled before the loop, never recompiled inside, deadline statistics,
-  watchdog on stale state, velocity/position clamps, safe stop on any fault.
+  watchdog on stale state, velocity/position clamps, safe stop on any fault;
+  ``LoopConfig(realtime=True, rt_priority=...)`` runs it with the garbage collector
+  off and under SCHED_FIFO (:func:`realtime`).
 - :class:`SimArmPair` — a MuJoCo arm pair with low-level velocity servos of
   different quality (the Jaco's was fixed and slow) and a simulated clock.
 
@@ -14,7 +16,7 @@ of this release: each needs its vendor SDK, which is not on PyPI.
 """
 
 from mrjax.hw._interface import ArmInterface, CombinedArm, JointState
-from mrjax.hw._loop import LoopConfig, LoopReport, MonotonicClock, clamp_command, run_fixed_rate
+from mrjax.hw._loop import LoopConfig, LoopReport, MonotonicClock, clamp_command, realtime, run_fixed_rate
 from mrjax.hw._policy import base_pose, controller_policy
 from mrjax.hw._sim import SimArmPair, SimClock
 
@@ -30,5 +32,6 @@ __all__ = [
     "controller_policy",
     "SimClock",
     "clamp_command",
+    "realtime",
     "run_fixed_rate",
 ]

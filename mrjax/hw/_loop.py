@@ -16,6 +16,9 @@ simulated backend can pass a clock that advances its physics instead.
 
 from __future__ import annotations
 
+import contextlib
+import gc
+import os
 import time
 from dataclasses import dataclass, field
 from typing import Any, Callable, Optional, Protocol
@@ -49,6 +52,58 @@ class MonotonicClock:
             pass
 
 
+@contextlib.contextmanager
+def realtime(priority: Optional[int] = None):
+    """Real-time settings for a latency-critical section; everything is restored on exit.
+
+    Inside: Python's garbage collector is off (after a collection and ``gc.freeze``,
+    so no collection pause lands in a control period) and, when ``priority`` is given,
+    the calling thread runs under ``SCHED_FIFO`` at that priority (Linux; needs
+    CAP_SYS_NICE). Pin the *process* before JAX starts (``taskset -c N python ...``)
+    for the shortest latency: on a CPU, XLA splits large operations over its thread
+    pool, and the hand-off between cores costs far more than a controller step.
+
+    Args:
+        priority: SCHED_FIFO priority 1..99, or None to leave the scheduler alone.
+
+    Yields:
+        dict of what was applied: ``gc_disabled``, ``sched_fifo`` (bool), ``cpus``
+        (the cores the process may run on) and ``sched_error`` (why FIFO was refused).
+
+    >>> with realtime() as rt:
+    ...     rt["gc_disabled"]
+    True
+    """
+    if priority is not None and not (isinstance(priority, int) and 1 <= priority <= 99):
+        raise InputError(f"priority: expected an integer SCHED_FIFO priority 1..99 or None, got {priority!r}")
+    info = {"gc_disabled": False, "sched_fifo": False, "sched_error": None, "cpus": None}
+    try:
+        info["cpus"] = sorted(os.sched_getaffinity(0))
+    except (AttributeError, OSError):
+        pass
+    was_enabled = gc.isenabled()
+    gc.collect()
+    gc.freeze()
+    gc.disable()
+    info["gc_disabled"] = True
+    old_policy = old_param = None
+    if priority is not None:
+        try:
+            old_policy, old_param = os.sched_getscheduler(0), os.sched_getparam(0)
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+            info["sched_fifo"] = True
+        except (AttributeError, OSError) as e:
+            info["sched_error"] = f"{type(e).__name__}: {e}"
+    try:
+        yield info
+    finally:
+        if info["sched_fifo"]:
+            os.sched_setscheduler(0, old_policy, old_param)
+        gc.unfreeze()
+        if was_enabled:
+            gc.enable()
+
+
 @dataclass(frozen=True)
 class LoopConfig:
     """Settings of :func:`run_fixed_rate`.
@@ -58,12 +113,17 @@ class LoopConfig:
         stale_periods: the watchdog trips when the state is older than this many periods.
         limit_margin: keep this far [rad] inside the joint limits.
         max_ticks: stop after this many ticks (None: run until ``should_stop``).
+        realtime: run the loop inside :func:`realtime` (gc off, and SCHED_FIFO at
+            ``rt_priority`` when that is given).
+        rt_priority: SCHED_FIFO priority 1..99 for the loop, or None.
     """
 
     rate_hz: float = 100.0
     stale_periods: float = 3.0
     limit_margin: float = 0.0
     max_ticks: Optional[int] = None
+    realtime: bool = False
+    rt_priority: Optional[int] = None
 
     def __post_init__(self):
         if not (self.rate_hz > 0 and np.isfinite(self.rate_hz)):
@@ -72,6 +132,8 @@ class LoopConfig:
             raise InputError(f"stale_periods: expected > 0, got {self.stale_periods}")
         if self.limit_margin < 0:
             raise InputError(f"limit_margin: expected >= 0, got {self.limit_margin}")
+        if self.rt_priority is not None and not (isinstance(self.rt_priority, int) and 1 <= self.rt_priority <= 99):
+            raise InputError(f"rt_priority: expected an integer SCHED_FIFO priority 1..99 or None, got {self.rt_priority!r}")
 
 
 @dataclass
@@ -85,6 +147,7 @@ class LoopReport:
     compute_s: list = field(default_factory=list)
     period_s: list = field(default_factory=list)
     compile_s: float = 0.0
+    realtime: Optional[dict] = None
 
     def summary(self) -> dict:
         c = np.asarray(self.compute_s) if self.compute_s else np.zeros(1)
@@ -95,6 +158,7 @@ class LoopReport:
             "clamped_ticks": self.clamped_ticks,
             "fault": self.fault,
             "compile_s": self.compile_s,
+            "realtime": self.realtime,
             "compute_p50_s": float(np.percentile(c, 50)),
             "compute_p99_s": float(np.percentile(c, 99)),
             "compute_max_s": float(c.max()),
@@ -183,6 +247,21 @@ def run_fixed_rate(
     if np.shape(cmd) != (n,):
         return fault(f"controller returned a command of shape {np.shape(cmd)}, expected ({n},)")
 
+    rt = realtime(config.rt_priority) if config.realtime else contextlib.nullcontext()
+    with rt as rt_info:
+        report.realtime = rt_info
+        early = _ticks(controller, robot, controller_state, config, clock, should_stop, on_tick, report,
+                       fault, n_compiled, t_start, dt, stale_s)
+    if early is not None:
+        return early
+    robot.command_velocity(zero)
+    robot.stop()
+    return report
+
+
+def _ticks(controller, robot, controller_state, config, clock, should_stop, on_tick, report, fault, n_compiled,
+           t_start, dt, stale_s):
+    """The loop of :func:`run_fixed_rate`; returns the fault report, or None after a clean stop."""
     deadline = clock.now()
     last_tick = None
     tick = 0
@@ -224,6 +303,4 @@ def run_fixed_rate(
         raise
     except Exception as e:  # noqa: BLE001
         return fault(f"{type(e).__name__} at tick {tick}: {e}")
-    robot.command_velocity(zero)
-    robot.stop()
-    return report
+    return None
