@@ -2,7 +2,8 @@
 # One command for the GPU machine: install carried wheels (if any), then run the
 # GPU-relevant benchmarks, each under its own time limit, and copy the results
 # to $OUT (the device tool's return folder) when it is set.
-#   bash benchmarks/device.sh [names...]   (default: epsilon qdistance tables coordination sim offline control kinematics)
+#   bash benchmarks/device.sh [name[:limit_s]...]   (default: epsilon qdistance tables coordination sim offline control kinematics)
+#   a name "pin-X" runs benchmark X pinned to one core of the host CPU (latency runs: control, coordination)
 set -u
 cd "$(dirname "$0")/.."
 if ls .whl/*.whl >/dev/null 2>&1; then
@@ -16,10 +17,14 @@ names=${*:-epsilon qdistance tables coordination sim offline control kinematics}
 nvidia-smi --query-gpu=name,memory.total --format=csv 2>/dev/null
 python3 -c "import jax, scipy, mujoco, mujoco.mjx, trimesh; print('jax', jax.__version__, jax.devices(), 'mujoco', mujoco.__version__, 'scipy', scipy.__version__)"
 log=${OUT:-/tmp}/device_log.txt
-for n in $names; do
+for item in $names; do
+  n=${item%%:*}
   lim=${LIMIT_S:-150}
+  [ "$item" != "$n" ] && lim=${item#*:}
   echo "== $n (limit ${lim}s)" | tee -a "$log"
-  timeout "$lim" python3 -m benchmarks "$n" >>"$log" 2>&1
+  pin=""
+  case "$n" in pin-*) n=${n#pin-}; pin="--pin 1";; esac
+  timeout "$lim" python3 -m benchmarks "$n" $pin >>"$log" 2>&1
   echo "rc $? $(date +%T)" | tee -a "$log"
   grep -E "figure|saved|Error|error" "$log" | tail -n 3
   # the device tool returns at most 8 files: one tar of every result, refreshed after each benchmark
