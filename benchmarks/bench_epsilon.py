@@ -95,8 +95,9 @@ def run(quick: bool, chunk_size: int | None = None) -> dict:
             n = ws.w.shape[0]
             info = mq.epsilon_info(ws, chunk_size=chunk)  # warm-up: compiles every buffer size used
             jax.block_until_ready(info.value)
-            t = timeit(lambda: jax.block_until_ready(mq.epsilon_info(ws, chunk_size=chunk).value), repeat=3 if quick else 2,
-                       warmup=0)
+            # one timed pass on a CPU (the table takes minutes there), best of two on a GPU
+            t = timeit(lambda: jax.block_until_ready(mq.epsilon_info(ws, chunk_size=chunk).value),
+                       repeat=3 if quick else (2 if on_gpu else 1), warmup=0)
             results[dtype] = (t["best"], np.asarray(info.value, np.float64))
             if dtype == "float64":
                 ref_ws = np.asarray(ws.w)
