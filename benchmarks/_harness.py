@@ -92,12 +92,17 @@ def save(name: str, result: dict, command: str) -> Path:
     result["date"] = _dt.datetime.now(_dt.timezone.utc).strftime("%Y-%m-%d %H:%M UTC")
     result["jax"] = jax.__version__
     result["python"] = platform.python_version()
-    try:
-        result["commit"] = subprocess.run(
-            ["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, capture_output=True, text=True, timeout=5
-        ).stdout.strip()
-    except Exception:  # noqa: BLE001
-        result["commit"] = ""
+    # The GPU machine gets a copy of the working tree whose .git may be older: device.sh
+    # passes the caller's commit in MRJAX_COMMIT.
+    if os.environ.get("MRJAX_COMMIT"):
+        result["commit"] = os.environ["MRJAX_COMMIT"]
+    else:
+        try:
+            result["commit"] = subprocess.run(
+                ["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, capture_output=True, text=True, timeout=5
+            ).stdout.strip()
+        except Exception:  # noqa: BLE001
+            result["commit"] = ""
     path = RESULTS / f"{name}__{slug(result['machine'])}.json"
     atomic_write_json(path, result)
     return path
