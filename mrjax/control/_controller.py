@@ -22,6 +22,7 @@ import numpy as np
 from mrjax._errors import InputError
 from mrjax.control._activation import repulsive_velocity
 from mrjax.control._linalg import damped_pinv, sv_damping
+from mrjax._precision import full_precision
 
 __all__ = [
     "ControlParams",
@@ -353,6 +354,7 @@ def _all_finite(tree) -> jax.Array:
 TRACE_COUNT = {"step": 0}
 
 
+@full_precision
 def step(params: ControlParams, state: ControlState, reference: Reference, *, system: DualArm):
     """One command of the cooperative controller (8.6): joint velocities for both arms.
 

@@ -25,6 +25,8 @@ import jax
 import jax.numpy as jnp
 import jax.scipy.linalg as jsl
 
+from mrjax._precision import full_precision
+
 __all__ = [
     "pinv",
     "damped_pinv",
@@ -35,6 +37,7 @@ __all__ = [
 ]
 
 
+@full_precision
 def pinv(J: jax.Array, *, rtol: float | None = None) -> jax.Array:
     """Moore-Penrose pseudo-inverse (7.7), J^+ = J^T (J J^T)^{-1} for full row rank.
 
@@ -95,6 +98,7 @@ def sv_damping(J: jax.Array, sv_eps, lam_max) -> jax.Array:
     return jnp.square(lam_max) * jnp.square(r)
 
 
+@full_precision
 def damped_pinv(J: jax.Array, lam2=None, *, sv_eps=None, lam_max=None) -> jax.Array:
     """Damped least-squares inverse J^T (J J^T + lambda^2 I)^{-1} (7.7 with damping).
 
@@ -127,6 +131,7 @@ def damped_pinv(J: jax.Array, lam2=None, *, sv_eps=None, lam_max=None) -> jax.Ar
     return jsl.cho_solve(c, J).T
 
 
+@full_precision
 def null_projector(J: jax.Array, J_pinv: jax.Array | None = None) -> jax.Array:
     """Orthogonal projector onto the null space of J, P = I - J^+ J (7.8).
 
@@ -143,6 +148,7 @@ def null_projector(J: jax.Array, J_pinv: jax.Array | None = None) -> jax.Array:
     return jnp.eye(n, dtype=J.dtype) - J_pinv @ J
 
 
+@full_precision
 def task_priority(
     jacobians: Sequence[jax.Array],
     velocities: Sequence[jax.Array],

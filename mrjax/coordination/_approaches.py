@@ -65,6 +65,7 @@ from mrjax.coordination._observe import (
     sample_observation_noise,
 )
 from mrjax.coordination._tables import CoordinationTables
+from mrjax._precision import full_precision
 
 APPROACHES = ("CZ", "DIB", "DI", "DA", "DE", "SDIB", "SDI", "SDA", "SDE")
 _SCORES = ("IB", "I", "A", "E")
@@ -166,6 +167,7 @@ def _scores(kind: str, single, own, prefix, ps, own_sorted=()):
 # ----------------------------------------------------------------------------- the kernel
 
 
+@full_precision
 def _plan_one(tables: CoordinationTables, ps, obs_error, rot_weight, approaches: tuple):
     """All requested approaches on one problem (unbatched). Returns Plans fields."""
     TRACE_COUNT["plan"] += 1

@@ -22,6 +22,7 @@ from mrjax._errors import InputError
 from mrjax._validate import as_float_array, check_finite
 from mrjax.kinematics._arm import Arm
 from mrjax.kinematics._so3 import REPS, matrix_to_rep, orientation_rate_inverse, rodrigues
+from mrjax._precision import full_precision
 
 #: trace counters of the jitted kernels (tests check they trace once per shape)
 TRACE_COUNTS: dict[str, int] = {}
@@ -56,6 +57,7 @@ def check_rep(rep: str, *, allow_twist: bool = False) -> None:
         raise InputError(f"rep: expected one of {ok}, got {rep!r}")
 
 
+@full_precision
 def chain_single(arm: Arm, q):
     """One configuration: EE rotation/position and every joint's world axis and origin.
 
@@ -89,6 +91,7 @@ def chain_single(arm: Arm, q):
     return R, p, z, pj
 
 
+@full_precision
 def fk_jac_single(arm: Arm, q):
     """One configuration: ``T_base_ee (4, 4)`` and geometric ``J (6, n)`` at the EE origin."""
     R, p, z, pj = chain_single(arm, q)
@@ -100,6 +103,7 @@ def fk_jac_single(arm: Arm, q):
     return T, J
 
 
+@full_precision
 def _to_world(arm: Arm, T, J):
     T_wb = arm.T_world_base.astype(T.dtype)
     R_wb = T_wb[:3, :3]

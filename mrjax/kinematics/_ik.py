@@ -26,6 +26,7 @@ from mrjax.kinematics._arm import Arm
 from mrjax.kinematics._batch import batch_shape, vmap_flat
 from mrjax.kinematics._fk import _count, check_q, fk_jac_single
 from mrjax.kinematics._so3 import log_so3
+from mrjax._precision import full_precision
 
 
 @jdc.pytree_dataclass(frozen=True)
@@ -52,6 +53,7 @@ def pose_error(T_target, T):
     return jnp.concatenate([e_p, e_o])
 
 
+@full_precision
 def _ik_single(arm: Arm, T_target, q0, w, *, max_iters, damping, tol_pos, tol_rot, step_max):
     dt = q0.dtype
     lo = arm.q_min.astype(dt)

@@ -48,6 +48,7 @@ from mrjax.kinematics._arm import Arm
 from mrjax.kinematics._batch import batch_shape, vmap_flat
 from mrjax.kinematics._fk import _count, check_q, check_rep, fk_jac_single
 from mrjax.kinematics._so3 import matrix_to_rep, orientation_rate_inverse, skew, wrap_angle
+from mrjax._precision import full_precision
 
 
 @jdc.pytree_dataclass(frozen=True)
@@ -76,6 +77,7 @@ def _rot_twist(R, J):
     return jnp.concatenate([R @ J[:3], R @ J[3:]], axis=0)
 
 
+@full_precision
 def relative_single(arm_a: Arm, q_a, T_world_base_a, arm_b: Arm, q_b, T_world_base_b, *, rep: str):
     """One configuration pair: :class:`RelativeKinematics` fields without batch axes (7.15–7.17)."""
     dt = q_a.dtype
@@ -237,6 +239,7 @@ def relative_error(x_R_desired, x_R, rep: str):
 
 
 @functools.partial(jax.jit, static_argnames=("rep", "rows", "damping"))
+@full_precision
 def _clik_batched(arm_a, q_a, T_wa, arm_b, q_b, T_wb, x_d, xdot_d, K_R, *, rep, rows, damping):
     _count("clik_relative")
     q_a, T_wa, q_b, T_wb, x_d, xdot_d, K_R = _cast(q_a, T_wa, q_b, T_wb, x_d, xdot_d, K_R)

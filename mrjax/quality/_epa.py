@@ -50,6 +50,8 @@ import jax
 import jax.numpy as jnp
 from jax import lax
 
+from mrjax._precision import full_precision
+
 DIM = 6
 _BITS = 6  # bits per local vertex index in a ridge key (vmax <= 64)
 
@@ -263,6 +265,7 @@ def _decode(keys):
     return jnp.stack([(keys >> (_BITS * t)) & mask for t in range(DIM - 1)], axis=-1)
 
 
+@full_precision
 def epa_search(
     w: jax.Array,
     member: jax.Array,

@@ -28,6 +28,7 @@ from mrjax._errors import InputError, NotCertifiedError
 from mrjax._validate import as_float_array, check_finite, is_concrete
 from mrjax.quality._containers import WrenchSet
 from mrjax.quality._epa import DEFAULT_BUFFERS, SAFE_BUFFERS, Buffers, epa_search, facet_plane, gather_vertices
+from mrjax._precision import full_precision
 
 NORMS = ("L1", "Linf", "Linf_sum")
 #: First-pass buffers of the eager API: enough for ~90% of 48-wrench pair sets; overflowing problems are
@@ -76,6 +77,7 @@ def _members(mask, contact_index, n_contacts: int, norm: str):
     return (cid[None, :] == jnp.arange(n_contacts, dtype=jnp.int32)[:, None]) & mask[None, :]
 
 
+@full_precision
 def epsilon_kernel(
     w: jax.Array,
     mask: jax.Array,

@@ -52,6 +52,8 @@ import jax_dataclasses as jdc
 from jax import lax
 from jaxtyping import Array, Bool, Float, Int
 
+from mrjax._precision import full_precision
+
 __all__ = [
     "LP_OPTIMAL",
     "LP_INFEASIBLE",
@@ -218,6 +220,7 @@ def _simplex(T, basis, col_mask, n, tol, max_iter, degenerate_switch):
     return T, basis, status, it
 
 
+@full_precision
 def solve_lp(
     c: Float[Array, "n"],
     A: Float[Array, "m n"],
@@ -309,6 +312,7 @@ def solve_lp_batch(c, A, b, col_mask=None, *, max_iter: Optional[int] = None, de
     return jax.tree_util.tree_map(lambda a: a.reshape(batch + a.shape[1:]), sol)
 
 
+@full_precision
 def objective_from_basis(c, A, b, basis, row_sign):
     """Differentiable optimal objective ``c_B^T B^{-1} b`` from an optimal basis (one problem).
 

@@ -59,6 +59,7 @@ from mrjax.quality._lp import (
     objective_from_basis,
     solve_lp,
 )
+from mrjax._precision import full_precision
 
 __all__ = ["QDistanceInfo", "q_distance", "q_distance_info", "q_distance_kernel", "check_q_vertices"]
 
@@ -110,6 +111,7 @@ def _dplus_lp(a, mask, U):
     return c_p, A_p, b_p, m_p
 
 
+@full_precision
 def q_distance_kernel(
     a: Float[Array, "W 6"],
     mask: Bool[Array, "W"],

@@ -1,0 +1,28 @@
+"""Full float32 precision for the library's matrix products on every backend.
+
+On NVIDIA GPUs XLA's default precision for float32 ``dot`` is TF32 (a 10-bit
+mantissa): a simplex pivot, a facet plane or a forward-kinematics chain computed
+that way loses three to four digits, which silently breaks the exactness the
+kernels promise (on an H100 the batched simplex gave a Q-distance 0.29 off in
+float32 before this). Every kernel that promises float32/float64 accuracy is
+traced under :func:`full_precision`, a scoped ``jax.default_matmul_precision
+("highest")`` — it changes nothing outside the decorated call and nothing on import.
+Precision has no effect on CPUs.
+"""
+
+from __future__ import annotations
+
+import functools
+
+import jax
+
+
+def full_precision(fn):
+    """Trace ``fn`` with every matrix product at full precision (no TF32 / bf16 passes)."""
+
+    @functools.wraps(fn)
+    def wrapped(*args, **kwargs):
+        with jax.default_matmul_precision("highest"):
+            return fn(*args, **kwargs)
+
+    return wrapped
