@@ -50,25 +50,44 @@ def run(quick: bool) -> dict:
         try:
             css = [mq.ContactSet.create(*(x.astype(dtype) for x in _grasps(rng, G))) for _ in range(3)]
             wss = [mq.primitive_wrenches(cs) for cs in css]
-            tab = mq.tuple_table(wss, "epsilon", chunk_size=chunk)  # warm-up compiles
+            tab = mq.tuple_table(wss, "epsilon", chunk_size=chunk)  # warm-up compiles the triple kernel
             t = timeit(lambda: jax.block_until_ready(mq.tuple_table(wss, "epsilon", chunk_size=chunk).value),
-                       repeat=2, warmup=0)
-            own = [[np.asarray(mq.tuple_table([w, w], "epsilon", chunk_size=chunk).value),
-                    np.asarray(mq.tuple_table([w, w, w], "epsilon", chunk_size=chunk).value)] for w in wss]
-            single = [np.asarray(mq.single_table(w).value) for w in wss]
-            tables = mco.tables_from_arrays(single=single, own=own, true=np.asarray(tab.value),
-                                            valid=[s > 0 for s in single])
-            mco.plan_all(tables)
-            tp = timeit(lambda: jax.block_until_ready(mco.plan_all(tables).quality), repeat=3, warmup=1)
+                       repeat=1, warmup=0)
             n = G**3
             cert = float(np.mean(np.asarray(tab.certified)))
             rows.append(dict(what="exact C-epsilon, all triples (tuple_table)", size=f"{G}^3 = {n} triples x 72 wrenches",
                              dtype=dtype, figure=t["best"], unit="s", per_triple_us=t["best"] / n * 1e6,
                              certified=cert))
-            rows.append(dict(what="all nine approaches on the triple tables (plan_all)", size=f"{G}^3", dtype=dtype,
-                             figure=tp["best"] * 1e3, unit="ms"))
+            if dtype == "float32":
+                # End to end, as the approaches need it: the true table, every robot's own pair and triple
+                # tables (Ch. 4.3), the tables container and all nine approaches. Kernels compiled above
+                # (the own triple tables share the true table's shape) plus one pair-table warm-up.
+                jax.block_until_ready(mq.tuple_table([wss[0], wss[0]], "epsilon", chunk_size=chunk).value)
+                jax.block_until_ready(mq.single_table(wss[0]).value)
+                r1, r2, r3 = (rng.random(G).astype(dtype) for _ in range(3))
+                warm = mco.tables_from_arrays([r1, r2, r3], [[np.outer(r, r), np.einsum("i,j,k->ijk", r, r, r)]
+                                                             for r in (r1, r2, r3)], np.einsum("i,j,k->ijk", r1, r2, r3))
+                jax.block_until_ready(mco.plan_all(warm).quality)  # compiles the decision kernel for these shapes
+
+                def end_to_end():
+                    true = mq.tuple_table(wss, "epsilon", chunk_size=chunk)
+                    own = [[np.asarray(mq.tuple_table([w, w], "epsilon", chunk_size=chunk).value),
+                            np.asarray(mq.tuple_table([w, w, w], "epsilon", chunk_size=chunk).value)] for w in wss]
+                    single = [np.asarray(mq.single_table(w).value) for w in wss]
+                    tables = mco.tables_from_arrays(single=single, own=own, true=np.asarray(true.value),
+                                                    valid=[s > 0 for s in single])
+                    return jax.block_until_ready(mco.plan_all(tables).quality), tables
+
+                t0 = time.perf_counter()
+                _, tables = end_to_end()
+                t_e2e = time.perf_counter() - t0
+                rows.append(dict(what="end to end: true + all own tables (3 robots) + nine approaches", size=f"{G}^3",
+                                 dtype=dtype, figure=t_e2e, unit="s", note="4 triple + 3 pair + 3 single tables"))
+                tp = timeit(lambda: jax.block_until_ready(mco.plan_all(tables).quality), repeat=3, warmup=1)
+                rows.append(dict(what="all nine approaches on the triple tables (plan_all)", size=f"{G}^3", dtype=dtype,
+                                 figure=tp["best"] * 1e3, unit="ms"))
             if dtype == "float64":
-                idx = rng.integers(0, G, size=(200 if not quick else 40, 3))
+                idx = rng.integers(0, G, size=(100 if not quick else 40, 3))
                 w_np = [np.asarray(w.w) for w in wss]
                 lam = [np.asarray(w.torque_scale) for w in wss]
                 t0 = time.perf_counter()
