@@ -47,13 +47,19 @@ def machine_label() -> str:
     except OSError:
         pass
     label = f"CPU {cpu} ({os.cpu_count()} cores)"
+    n_aff = pinned_cores()
+    if n_aff:
+        label += f", pinned to {n_aff} core{'s' if n_aff > 1 else ''}"
+    return label
+
+
+def pinned_cores() -> int:
+    """Cores the process is restricted to when fewer than the machine has (``--pin``), else 0."""
     try:
         n_aff = len(os.sched_getaffinity(0))
     except (AttributeError, OSError):
-        n_aff = os.cpu_count()
-    if n_aff and os.cpu_count() and n_aff < os.cpu_count():
-        label += f", pinned to {n_aff} core{'s' if n_aff > 1 else ''}"
-    return label
+        return 0
+    return n_aff if os.cpu_count() and n_aff < os.cpu_count() else 0
 
 
 def slug(s: str) -> str:

@@ -17,7 +17,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from benchmarks._harness import percentiles
+from benchmarks._harness import percentiles, pinned_cores
 
 
 def _case():
@@ -26,21 +26,12 @@ def _case():
     return mc.dual_arm_case("C", period=10.0)  # 1,000 steps at 100 Hz
 
 
-def _pinned() -> bool:
-    import os
-
-    try:
-        return len(os.sched_getaffinity(0)) < (os.cpu_count() or 1)
-    except (AttributeError, OSError):
-        return False
-
-
 def _step_samples(fn, args_list, n):
     """Latency samples under mrjax.hw.realtime: gc off, SCHED_FIFO when the process is pinned."""
     from mrjax import hw
 
     out = np.empty(n)
-    with hw.realtime(50 if _pinned() else None) as rt:
+    with hw.realtime(50 if pinned_cores() else None) as rt:
         for i in range(n):
             a = args_list[i % len(args_list)]
             t0 = time.perf_counter()
