@@ -1,5 +1,10 @@
 """Signed Q-distance throughput: mrjax batched simplex vs scipy linprog (HiGHS) per problem.
 
+Two mrjax rows per dtype: the library's path (a warm-started dual-simplex
+chain over Q's vertices, verified, with the primal fallback on the failures)
+and, as an in-run baseline, the primal fallback alone on every problem (one
+two-phase simplex per LP, the method before the chain).
+
 Workload: pair wrench sets of 2 robots x 3 contacts x 8 edges (48 hard-finger
 primitive wrenches), Q = the 12-vertex L1 cross-polytope (radius 0.5), a mix
 of force-closure and non-force-closure pairs. The baseline evaluates the
@@ -59,7 +64,7 @@ def _highs_signed(a, U):
 
 
 def run(quick: bool) -> dict:
-    from mrjax.quality._qdistance import q_distance_info
+    from mrjax.quality._qdistance import _evaluate, _primal_solve, q_distance_info
     from mrjax.quality._tasks import cross_polytope
 
     rng = np.random.default_rng(0)
@@ -105,10 +110,30 @@ def run(quick: bool) -> dict:
                     ratio=rate / base_rate,
                 )
             )
+            primal = jax.jit(
+                jax.vmap(lambda a, m: _evaluate(a, m, Ud, _primal_solve(a, m, Ud, None)))
+            )
+            mask = jnp.ones(wd.shape[:2], bool)
+            n_p = min(N, 65536)
+            primal(wd[:n_p], mask[:n_p]).q.block_until_ready()
+            tp = timeit(lambda: primal(wd[:n_p], mask[:n_p]).q.block_until_ready(), repeat=1 if quick else 2, warmup=0)
+            rate_p = n_p / tp["median"]
+            rows[-1]["what"] += " — dual chain"
+            rows.append(
+                dict(
+                    what=f"same, primal two-phase simplex per LP (previous method, the fallback) ({dtype})",
+                    size=n_p,
+                    dtype=dtype,
+                    figure=rate_p,
+                    unit="pair evaluations/s",
+                    baseline=base_rate,
+                    ratio=rate_p / base_rate,
+                )
+            )
             notes.append(
-                f"{dtype}: first call (compile + run) {t_first:.1f} s; median {tm['median'] * 1e3:.1f} ms per batch of {N}; "
+                f"{dtype}: dual chain / primal per LP = {rate / rate_p:.1f}x; first call (compile + run) {t_first:.1f} s; median {tm['median'] * 1e3:.1f} ms per batch of {N}; "
                 f"force closure {np.mean(np.asarray(info.force_closure)):.0%}, certified {np.mean(np.asarray(info.certified)):.2%}, "
-                f"pivots per LP max {int(np.max(np.asarray(info.iterations)))} / mean {np.mean(np.asarray(info.iterations)):.1f}; "
+                f"pivots per set max {int(np.max(np.asarray(info.iterations)))} / mean {np.mean(np.asarray(info.iterations)):.1f}; "
                 f"max |q - HiGHS| on {n_ref} problems {err:.2e}"
             )
     notes.insert(0, f"Baseline: scipy.optimize.linprog (HiGHS), one problem at a time on one core: {t_ref * 1e3:.2f} ms per problem ({n_ref} sampled).")

@@ -9,10 +9,13 @@ from scipy.optimize import linprog
 from mrjax.quality._lp import (
     LP_INFEASIBLE,
     LP_OPTIMAL,
+    LP_SKIPPED,
     LP_UNBOUNDED,
     objective_from_basis,
     solve_lp,
     solve_lp_batch,
+    solve_lp_dual_chain,
+    verify_basis,
 )
 
 _HIGHS_OPTS = dict(primal_feasibility_tolerance=1e-10, dual_feasibility_tolerance=1e-10)
@@ -172,3 +175,50 @@ def test_solve_lp_batch_shapes_and_traces_once():
     # shared constraint matrix broadcast against batched costs
     sol = solve_lp_batch(np.ones((1, 9)), np.ones((4, 9)), np.ones(4) / 9)
     assert sol.objective.shape == (1,) and abs(float(sol.objective[0]) - 1.0 / 9) < 1e-12
+
+
+@pytest.mark.parametrize("m,n,R,N,seed", [(6, 48, 12, 300, 3), (7, 60, 3, 300, 4), (3, 10, 5, 300, 5)])
+def test_dual_chain_matches_highs_for_every_right_hand_side(m, n, R, N, seed):
+    """Warm-started dual simplex over R right-hand sides: status and objective per rhs against HiGHS."""
+    rng = np.random.default_rng(seed)
+    A = rng.normal(size=(N, m, n))
+    ints = rng.random(N) < 0.3
+    A[ints] = rng.integers(-2, 3, size=(int(ints.sum()), m, n)).astype(float)
+    red = rng.random(N) < 0.15
+    A[red, -1] = A[red, 0] + A[red, 1]  # redundant row
+    c = rng.random((N, n)) * (rng.random((N, n)) < 0.8)  # c >= 0 with zeros (dual degenerate)
+    x0 = rng.random((N, R, n)) * (rng.random((N, R, n)) < 0.2)
+    B = np.einsum("bij,brj->bir", A, x0)  # feasible right-hand sides
+    infeas = rng.random((N, R)) < 0.2
+    B = np.where(infeas[:, None, :], rng.normal(size=(N, m, R)) * 3.0, B)  # mostly infeasible
+    mask = rng.random((N, n)) > rng.choice([0.0, 0.3], size=(N, 1))
+    f = jax.jit(jax.vmap(lambda c_, A_, B_, k_: solve_lp_dual_chain(c_, A_, B_, k_)))
+    sol = f(c, A, B, mask)
+    st, obj, bases = np.asarray(sol.status), np.asarray(sol.objective), np.asarray(sol.basis)
+    seen = set()
+    for i in range(N):
+        for r in range(R):
+            ref_st, ref_obj = _highs(c[i], A[i], B[i, :, r], mask[i])
+            seen.add(ref_st)
+            assert st[i, r] == ref_st, (i, r, st[i, r], ref_st)
+            if ref_st == LP_OPTIMAL:
+                assert abs(obj[i, r] - ref_obj) <= 1e-9 * max(1.0, abs(ref_obj)), (i, r, obj[i, r], ref_obj)
+                val, xb, ok = verify_basis(jnp.asarray(c[i]), jnp.asarray(A[i]), jnp.asarray(B[i, :, r]), jnp.asarray(bases[i, r]), jnp.asarray(mask[i]))
+                assert bool(ok) and abs(float(val) - ref_obj) <= 1e-9 * max(1.0, abs(ref_obj))
+    assert seen == {LP_OPTIMAL, LP_INFEASIBLE}
+
+
+def test_dual_chain_inactive_and_stop_on_infeasible():
+    A = jnp.array([[1.0, 1.0, -1.0]])
+    c = jnp.array([1.0, 2.0, 0.0])
+    B = jnp.array([[2.0, -1.0, 3.0]])  # all feasible (x3 = 1 meets -1 at cost 0)
+    sol = solve_lp_dual_chain(c, A, B)
+    assert sol.status.tolist() == [LP_OPTIMAL] * 3 and sol.objective.tolist() == [2.0, 0.0, 3.0]
+    A2 = jnp.array([[1.0, 1.0, 1.0]])  # x >= 0: a negative rhs is infeasible
+    sol = solve_lp_dual_chain(c, A2, B, stop_on_infeasible=True)
+    assert sol.status.tolist() == [LP_OPTIMAL, LP_INFEASIBLE, -1]
+    off = solve_lp_dual_chain(c, A2, B, active=False)
+    assert off.status.tolist() == [-1, -1, -1] and int(off.iterations) == 0
+    # the primal solver's skip switch
+    skipped = solve_lp(c, A2, B[:, 0], active=False)
+    assert int(skipped.status) == LP_SKIPPED and int(skipped.iterations) == 0

@@ -59,18 +59,23 @@ __all__ = [
     "LP_INFEASIBLE",
     "LP_UNBOUNDED",
     "LP_ITERATION_LIMIT",
+    "LP_SKIPPED",
+    "verify_basis",
     "LPSolution",
     "LPTolerances",
     "lp_tolerances",
     "solve_lp",
     "solve_lp_batch",
     "objective_from_basis",
+    "DualChainSolution",
+    "solve_lp_dual_chain",
 ]
 
 LP_OPTIMAL = 0
 LP_INFEASIBLE = 1
 LP_UNBOUNDED = 2
 LP_ITERATION_LIMIT = 3
+LP_SKIPPED = -2
 
 
 @jdc.pytree_dataclass
@@ -146,7 +151,7 @@ def _choose_entering(d, eligible, tol_cost, bland):
     return has, j
 
 
-def _simplex(T, basis, col_mask, n, tol, max_iter, degenerate_switch):
+def _simplex(T, basis, col_mask, n, tol, max_iter, degenerate_switch, active=True):
     """Both phases in ONE ``while_loop`` (one pivot per iteration; phase is per-problem state).
 
     Phase 1 (``phase == 1``) minimises the artificial row ``m + 1``. A phase-1
@@ -168,7 +173,7 @@ def _simplex(T, basis, col_mask, n, tol, max_iter, degenerate_switch):
     big = jnp.iinfo(jnp.int32).max
 
     def cond(s):
-        return s[3] < 0
+        return s[3] == -1
 
     def body(s):
         T, basis, phase, status, it, ndeg, banned = s
@@ -215,7 +220,8 @@ def _simplex(T, basis, col_mask, n, tol, max_iter, degenerate_switch):
         it = it + (do | spurious).astype(jnp.int32)
         return T, basis, phase, status, it, ndeg, banned
 
-    s0 = (T, basis, jnp.int32(1), jnp.int32(-1), jnp.int32(0), jnp.int32(0), jnp.zeros((n_cols,), bool))
+    status0 = jnp.where(active, -1, LP_SKIPPED).astype(jnp.int32)
+    s0 = (T, basis, jnp.int32(1), status0, jnp.int32(0), jnp.int32(0), jnp.zeros((n_cols,), bool))
     T, basis, _, status, it, _, _ = lax.while_loop(cond, body, s0)
     return T, basis, status, it
 
@@ -229,6 +235,7 @@ def solve_lp(
     *,
     max_iter: Optional[int] = None,
     degenerate_switch: int = 8,
+    active=True,
 ) -> LPSolution:
     """Solve ``min c^T x s.t. A x = b, x >= 0`` exactly (one problem; vmap to batch).
 
@@ -241,6 +248,9 @@ def solve_lp(
             ``max(64, 6 * (m + n))``).
         degenerate_switch: static; consecutive degenerate pivots after which
             Bland's rule replaces Dantzig's until progress resumes.
+        active: bool scalar (may be traced); False skips the solve (status
+            ``LP_SKIPPED``, no pivot), so that a vmapped batch iterates only as
+            long as its active problems need (used for fallbacks).
 
     Returns:
         :class:`LPSolution` with the optimal vertex, objective, basis and status.
@@ -274,7 +284,7 @@ def solve_lp(
     row1 = jnp.concatenate([-jnp.sum(As, axis=0), jnp.zeros((m,), dtype), -jnp.sum(bs, keepdims=True)])[None, :]
     T = jnp.concatenate([top, row2, row1], axis=0)
     basis = jnp.arange(n, n + m, dtype=jnp.int32)
-    T, basis, status, iterations = _simplex(T, basis, col_mask, n, tol, max_iter, degenerate_switch)
+    T, basis, status, iterations = _simplex(T, basis, col_mask, n, tol, max_iter, degenerate_switch, active)
 
     xb = jnp.maximum(T[:m, -1], 0.0)
     x = jnp.zeros((n + m,), dtype).at[basis].set(xb)[:n]
@@ -332,3 +342,215 @@ def objective_from_basis(c, A, b, basis, row_sign):
     B = A_ext[:, basis]
     xb = jnp.linalg.solve(B, b)
     return jnp.dot(c_ext[basis], xb), xb
+
+
+@jdc.pytree_dataclass
+class DualChainSolution:
+    """Result of :func:`solve_lp_dual_chain` for ONE matrix and R right-hand sides.
+
+    Attributes:
+        objective: ``(R,)`` optimal ``c^T x`` per right-hand side, read from the
+            tableau when that LP finished (``+inf`` infeasible; ``nan``-free:
+            0 where the LP was not reached).
+        basis: ``(R, m)`` int32 optimal basis per right-hand side (``n + i``:
+            the free artificial of row ``i``, still basic in a redundant row).
+        status: ``(R,)`` int32 ``LP_OPTIMAL`` / ``LP_INFEASIBLE`` /
+            ``LP_ITERATION_LIMIT``, or -1 where the chain stopped before it.
+        iterations: ``()`` int32 pivots over the whole chain.
+    """
+
+    objective: Float[Array, "*batch R"]
+    basis: Int[Array, "*batch R m"]
+    status: Int[Array, "*batch R"]
+    iterations: Int[Array, "*batch"]
+
+
+@full_precision
+def solve_lp_dual_chain(
+    c: Float[Array, "n"],
+    A: Float[Array, "m n"],
+    B: Float[Array, "m R"],
+    col_mask: Optional[Bool[Array, "n"]] = None,
+    *,
+    max_iter: Optional[int] = None,
+    degenerate_switch: int = 8,
+    stop_on_infeasible: bool = False,
+    active=True,
+) -> DualChainSolution:
+    """``min c^T x s.t. A x = b_k, x >= 0`` for the columns ``b_k`` of ``B``, in turn, by the dual simplex (ONE matrix; vmap to batch).
+
+    Requires ``c >= 0`` (the caller's contract; not checked): then ``y = 0``
+    is dual feasible and the dual simplex starts from the basis of ``m`` free
+    artificial columns (``B = I``) without a phase 1. Basic free artificials
+    must leave (in the direction that raises the dual objective; a row with no
+    admissible entry is redundant when its value is 0, else the LP is
+    infeasible); then rows with a negative value leave as usual. A basis
+    optimal for ``b_k`` is dual feasible for every other right-hand side, so
+    LP ``k + 1`` starts from LP ``k``'s optimum (warm start): a chain of R
+    LPs costs a few pivots each after the first. The tableau is
+    ``[B^-1 A | B^-1 B]`` with the reduced costs below; no artificial column
+    is stored (a free artificial never re-enters).
+
+    Pricing: the leaving row is the free artificial of largest ``|value|``,
+    then the most negative value; the entering column wins the ratio test
+    ``d_j / |T_rj|``, ties to the largest ``|T_rj|``. After
+    ``degenerate_switch`` consecutive dual-degenerate pivots, Bland's rule
+    (smallest basic index leaves, smallest column index enters among ties)
+    until progress resumes, which excludes cycling.
+
+    Args:
+        c: ``(n,)`` costs, ``>= 0``.
+        A: ``(m, n)`` constraint matrix.
+        B: ``(m, R)`` right-hand sides.
+        col_mask: optional ``(n,)`` bool; False columns are absent.
+        max_iter: static pivot cap per LP of the chain (default ``max(64, 6 (m + n))``).
+        degenerate_switch: static, see above.
+        stop_on_infeasible: static; end the chain at the first infeasible LP.
+        active: bool scalar (may be traced); False skips the problem (every
+            status -1, no pivot): under ``vmap`` a batch then iterates only as
+            long as its active problems need.
+
+    Returns:
+        :class:`DualChainSolution`.
+
+    >>> import jax.numpy as jnp
+    >>> sol = solve_lp_dual_chain(jnp.array([1., 2., 0.]), jnp.array([[1., 1., -1.]]), jnp.array([[2., 3.]]))
+    >>> sol.objective.tolist(), sol.status.tolist()
+    ([2.0, 3.0], [0, 0])
+    """
+    dtype = jnp.result_type(c.dtype, A.dtype, B.dtype)
+    if not jnp.issubdtype(dtype, jnp.floating):
+        dtype = jnp.result_type(float)
+    c = c.astype(dtype)
+    A = A.astype(dtype)
+    B = B.astype(dtype)
+    m, n = A.shape
+    R = B.shape[1]
+    if max_iter is None:
+        max_iter = max(64, 6 * (m + n))
+    if col_mask is None:
+        col_mask = jnp.ones((n,), dtype=bool)
+    A = jnp.where(col_mask[None, :], A, 0.0)
+    c = jnp.where(col_mask, c, 0.0)
+    tol = lp_tolerances(A, B, c)
+    tol_h = (jnp.finfo(dtype).eps ** 0.7) * jnp.maximum(jnp.max(jnp.abs(c)), 1.0)
+    T = jnp.concatenate([jnp.concatenate([A, B], axis=1), jnp.concatenate([c, jnp.zeros((R,), dtype)])[None, :]], axis=0)
+    big = jnp.iinfo(jnp.int32).max
+    rows = jnp.arange(m)
+    cols = jnp.arange(n)
+
+    def cond(s):
+        return s[2] < R
+
+    def body(s):
+        T, basis, k, itk, it, ndeg, redundant, obj, bases, status = s
+        v = jnp.take(T[:m, n:], k, axis=1)
+        art = basis >= n
+        free = art & ~redundant
+        any_free = jnp.any(free)
+        neg = ~art & (v < -tol.feas)
+        bland = ndeg >= degenerate_switch
+        r_free = jnp.where(bland, jnp.argmax(free), jnp.argmax(jnp.where(free, jnp.abs(v), -1.0)))
+        # dual steepest-edge-like pricing: the largest infeasibility relative to its tableau row's norm
+        rn2 = jnp.sum(jnp.where(col_mask[None, :], T[:m, :n] ** 2, 0.0), axis=1)
+        score = jnp.where(neg, v * v / jnp.maximum(rn2, tol.pivot * tol.pivot), -1.0)
+        r_neg = jnp.where(bland, jnp.argmin(jnp.where(neg, basis, big)), jnp.argmax(score))
+        r = jnp.where(any_free, r_free, r_neg)
+        has_row = any_free | jnp.any(neg)
+        # a redundant row (free artificial stuck at 0) with a non-zero value: infeasible for this b_k
+        bad_redundant = jnp.any(redundant & (jnp.abs(v) > tol.feas))
+        row = T[r, :n]
+        vr = v[r]
+        pos_ok = col_mask & (row > tol.pivot)
+        neg_ok = col_mask & (row < -tol.pivot)
+        # direction: the leaving variable moves towards 0 with the dual objective non-decreasing
+        want_pos = jnp.where(any_free, jnp.where(jnp.abs(vr) <= tol.feas, jnp.any(pos_ok), vr > 0), False)
+        elig = jnp.where(want_pos, pos_ok, neg_ok)
+        has_col = jnp.any(elig)
+        # Harris' two-pass ratio test: the bound theta_h lets reduced costs go at most
+        # tol_h below 0, and among the columns within it the largest |pivot| enters
+        d = jnp.maximum(T[m, :n], 0.0)
+        absrow = jnp.abs(row)
+        safe_row = jnp.where(elig, absrow, 1.0)
+        ratio = jnp.where(elig, d / safe_row, jnp.inf)
+        theta = jnp.min(ratio)
+        theta_h = jnp.min(jnp.where(elig, (d + tol_h) / safe_row, jnp.inf))
+        tie = elig & (ratio <= jnp.where(bland, theta + tol.ratio, theta_h))
+        j = jnp.where(bland, jnp.argmax(tie), jnp.argmax(jnp.where(tie, absrow, -1.0)))
+
+        optimal_k = ~has_row & ~bad_redundant
+        newly_redundant = has_row & any_free & ~has_col & (jnp.abs(vr) <= tol.feas)
+        infeasible_k = bad_redundant | (has_row & ~has_col & ~newly_redundant)
+        limit_k = itk >= max_iter
+        do = has_row & has_col & ~bad_redundant & ~limit_k
+        T = jnp.where(do, _pivot(T, r, j), T)
+        basis = jnp.where(do & (rows == r), j.astype(basis.dtype), basis)
+        redundant = redundant | (newly_redundant & (rows == r))
+
+        finish = optimal_k | infeasible_k | (limit_k & ~optimal_k)
+        st = jnp.where(optimal_k, LP_OPTIMAL, jnp.where(infeasible_k, LP_INFEASIBLE, LP_ITERATION_LIMIT)).astype(jnp.int32)
+        here = finish & (jnp.arange(R) == k)
+        status = jnp.where(here, st, status)
+        zk = -jnp.take(T[m, n:], k)
+        obj = jnp.where(here, jnp.where(optimal_k, zk, jnp.where(infeasible_k, jnp.inf, 0.0)), obj)
+        bases = jnp.where(here[:, None], basis[None, :], bases)
+        stop = (infeasible_k & stop_on_infeasible) | (limit_k & ~optimal_k)
+        k = jnp.where(stop, R, jnp.where(finish, k + 1, k))
+        regular = do & ~any_free
+        ndeg = jnp.where(regular, jnp.where(theta <= tol.ratio, ndeg + 1, 0), jnp.where(finish, 0, ndeg))
+        itk = jnp.where(finish, 0, itk + do.astype(jnp.int32))
+        it = it + do.astype(jnp.int32)
+        return T, basis, k, itk, it, ndeg, redundant, obj, bases, status
+
+    basis0 = jnp.arange(n, n + m, dtype=jnp.int32)
+    s0 = (
+        T,
+        basis0,
+        jnp.where(active, 0, R).astype(jnp.int32),
+        jnp.int32(0),
+        jnp.int32(0),
+        jnp.int32(0),
+        jnp.zeros((m,), bool),
+        jnp.zeros((R,), dtype),
+        jnp.broadcast_to(basis0, (R, m)),
+        jnp.full((R,), -1, jnp.int32),
+    )
+    out = lax.while_loop(cond, body, s0)
+    _, _, _, _, it, _, _, obj, bases, status = out
+    return DualChainSolution(objective=obj, basis=bases, status=status, iterations=it)
+
+
+@full_precision
+def verify_basis(c, A, b, basis, col_mask=None):
+    """Optimal value from a basis and a check that the basis is optimal (ONE problem; differentiable value).
+
+    Recomputes ``x_B = B^-1 b`` and the reduced costs ``d = c - A^T B^-T c_B``
+    from the original data (artificial entries ``>= n`` are unit columns with
+    cost 0), so tableau round-off cannot hide: the basis is certified optimal
+    when ``x_B >= -tol`` and ``d >= -tol`` on the unmasked columns, with
+    dtype- and scale-relative tolerances (``eps^0.5``).
+
+    Returns:
+        ``(objective, x_B, ok)``.
+    """
+    m, n = A.shape
+    dtype = A.dtype
+    if col_mask is None:
+        col_mask = jnp.ones((n,), bool)
+    ones = jnp.ones((m,), dtype)
+    obj, xb = objective_from_basis(c, A, b, basis, ones)
+    A_ext = jnp.concatenate([A, jnp.eye(m, dtype=dtype)], axis=1)
+    c_ext = jnp.concatenate([c, jnp.zeros((m,), c.dtype)])
+    Bb = lax.stop_gradient(A_ext[:, basis])
+    y = jnp.linalg.solve(Bb.T, lax.stop_gradient(c_ext[basis]))
+    d = lax.stop_gradient(c) - lax.stop_gradient(A).T @ y
+    eps = jnp.finfo(dtype).eps
+    sa = jnp.maximum(jnp.max(jnp.abs(lax.stop_gradient(A))), 1.0)
+    sb = jnp.maximum(jnp.max(jnp.abs(lax.stop_gradient(b))), 1.0)
+    sc = jnp.maximum(jnp.max(jnp.abs(lax.stop_gradient(c))), 1.0)
+    sx = jnp.maximum(jnp.max(jnp.abs(lax.stop_gradient(xb))), 1.0)
+    tol_x = (eps**0.5) * sb * sx * sa
+    tol_d = (eps**0.5) * sc * sa * jnp.maximum(jnp.max(jnp.abs(y)), 1.0)
+    finite = jnp.all(jnp.isfinite(xb)) & jnp.all(jnp.isfinite(y))
+    ok = finite & jnp.all(lax.stop_gradient(xb) >= -tol_x) & jnp.all(jnp.where(col_mask, d >= -tol_d, True))
+    return obj, xb, ok

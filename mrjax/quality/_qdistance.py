@@ -21,10 +21,19 @@ ray length is ``rho*_k = 1 / gamma_A(u_k)`` with the gauge of A
 with 6 rows and W columns; the substitution ``alpha <- alpha / rho`` maps the
 ray-shooting LP onto it when 0 ∈ int A, and the gauge LP is infeasible for
 some ``u_k`` exactly when 0 ∉ int A, because Q's vertices positively span
-R^6). The K gauge LPs (6 x W, vmapped over k) and the d+ LP
-(7 x (K + W)) are solved by the batched simplex of :mod:`mrjax.quality._lp`.
-(Padding all K + 1 LPs to one (7, K + W) shape and solving them in one
-``while_loop`` was measured ~25% slower: larger tableaus for the K gauge LPs.)
+R^6). The K gauge LPs differ only in their right-hand side, and their costs
+are >= 0, so the dual simplex needs no phase 1 (``y = 0`` is dual feasible)
+and each optimum is a dual-feasible start for the next vertex: one
+warm-started chain (:func:`mrjax.quality._lp.solve_lp_dual_chain`, one
+6 x (W + K) tableau) replaces K two-phase primal solves (K tableaus per
+pivot): 8.6x (float64) / 10.5x (float32) faster on a CPU core at equal
+results (max difference 9e-16 in float64). The d+ LP (7 x (K + W), also
+c >= 0) is solved by the same dual simplex, only where the origin is not
+interior. Every optimal basis is then verified from the original data
+(:func:`mrjax.quality._lp.verify_basis`); sets that fail (tableau round-off,
+about 1 in 250 in float32, none seen in float64) are solved again by the
+two-phase primal simplex of :mod:`mrjax.quality._lp`, gathered so that only
+they pay for it.
 
 Derivatives: the LPs are solved under ``stop_gradient``; the values are then
 recomputed differentiably from the optimal bases (``B x_B = b``,
@@ -58,6 +67,8 @@ from mrjax.quality._lp import (
     LP_OPTIMAL,
     objective_from_basis,
     solve_lp,
+    solve_lp_dual_chain,
+    verify_basis,
 )
 from mrjax._precision import full_precision
 
@@ -71,13 +82,13 @@ class QDistanceInfo:
     Attributes:
         q: signed value, ``|d-|`` when force closure, ``-d+`` otherwise.
         d_minus: ``d-_Q(0, A) = -min_k rho*_k`` (<= 0) when force closure, else 0.
-        d_plus: ``d+_Q(0, A)`` (>= 0; 0 up to the LP tolerance when force
-            closure; ``+inf`` for an empty wrench set).
+        d_plus: ``d+_Q(0, A)`` (>= 0; 0 when force closure, where it is not
+            solved; ``+inf`` for an empty wrench set).
         force_closure: bool, ``0 ∈ int A`` (every gauge LP feasible).
-        certified: bool, every LP ended in an expected terminal status and the
-            two verdicts agree (force closure implies ``d+ ≈ 0``).
+        certified: bool, every LP that ran ended in an expected terminal status
+            (gauge LPs optimal, or infeasible proving "not force closure"; d+ optimal).
         converged: bool, no LP hit the iteration cap.
-        iterations: int32, the largest pivot count over the K + 1 LPs.
+        iterations: int32, pivots of the gauge chain plus the d+ LP.
     """
 
     q: Float[Array, "*batch"]
@@ -111,6 +122,141 @@ def _dplus_lp(a, mask, U):
     return c_p, A_p, b_p, m_p
 
 
+def _both_lps(a, mask, U):
+    """Common dtype, cast inputs, and the gauge and d+ LP data of ONE wrench set."""
+    dtype = jnp.result_type(a.dtype, U.dtype)
+    a = a.astype(dtype)
+    U = U.astype(dtype)
+    return dtype, a, U, _gauge_lp(a, mask), _dplus_lp(a, mask, U)
+
+
+@jdc.pytree_dataclass
+class _Solved:
+    """What the LPs decide for ONE wrench set (no derivatives): the active bases and flags."""
+
+    fc: Bool[Array, ""]
+    k_star: Int[Array, ""]  # the vertex of Q with the largest gauge (force closure)
+    basis_g: Int[Array, "6"]
+    sign_g: Float[Array, "6"]
+    ok_p: Bool[Array, ""]
+    dp_empty: Bool[Array, ""]
+    basis_p: Int[Array, "7"]
+    sign_p: Float[Array, "7"]
+    certified: Bool[Array, ""]
+    converged: Bool[Array, ""]
+    iterations: Int[Array, ""]
+    needs_fallback: Bool[Array, ""]
+
+
+def _chain_solve(a, mask, U, max_iter) -> _Solved:
+    """Warm-started dual simplex for ONE wrench set (inputs without derivatives).
+
+    The K gauge LPs share A: one dual-simplex chain, each LP warm-started from
+    the previous optimum and stopped at the first infeasible one (then 0 is
+    not interior); then the d+ LP where the origin is not interior. Every
+    optimal basis is verified from the original data (primal and dual
+    feasibility, :func:`verify_basis`); ``needs_fallback`` marks a set whose
+    bases fail it (tableau round-off, float32), to be solved again by
+    :func:`_primal_solve`.
+    """
+    dtype, a, U, (c_g, A_g, m_g), (c_p, A_p, b_p, m_p) = _both_lps(a, mask, U)
+    K, W = U.shape[0], a.shape[0]
+    sol_g = solve_lp_dual_chain(c_g, A_g, U.T, m_g, max_iter=max_iter, stop_on_infeasible=True)
+    ok_g = sol_g.status == LP_OPTIMAL  # (K,)
+    fc = jnp.all(ok_g)
+    ones_g = jnp.ones((6,), dtype)
+    basis_art_g = jnp.arange(W, W + 6, dtype=jnp.int32)
+    bases_g = jnp.where(ok_g[:, None], sol_g.basis, basis_art_g[None, :])
+    U_safe = jnp.where(ok_g[:, None], U, ones_g[None, :])
+    gam, _, ver_g = jax.vmap(lambda u, bs: verify_basis(c_g, A_g, u, bs, m_g))(U_safe, bases_g)
+    gauge_ok = jnp.all(ok_g | (sol_g.status == LP_INFEASIBLE) | (sol_g.status == -1))
+    k_star = jnp.argmax(jnp.where(ok_g, gam, -jnp.inf)).astype(jnp.int32)
+
+    sol_p = solve_lp_dual_chain(c_p, A_p, b_p[:, None], m_p, max_iter=max_iter, active=~fc)
+    st_p = sol_p.status[0]
+    ok_p = st_p == LP_OPTIMAL
+    basis_p = jnp.where(ok_p, sol_p.basis[0], jnp.arange(K + W, K + W + 7, dtype=jnp.int32))
+    _, _, ver_p = verify_basis(c_p, A_p, b_p, basis_p, m_p)
+    return _Solved(
+        fc=fc,
+        k_star=k_star,
+        basis_g=jnp.where(fc, bases_g[k_star], basis_art_g),
+        sign_g=ones_g,
+        ok_p=ok_p,
+        dp_empty=st_p == LP_INFEASIBLE,
+        basis_p=basis_p,
+        sign_p=jnp.ones((7,), dtype),
+        certified=gauge_ok & (fc | ok_p | (st_p == LP_INFEASIBLE)),
+        converged=jnp.all(sol_g.status != LP_ITERATION_LIMIT) & (st_p != LP_ITERATION_LIMIT),
+        iterations=sol_g.iterations + sol_p.iterations,
+        needs_fallback=(fc & ~jnp.all(ver_g)) | (ok_p & ~ver_p),
+    )
+
+
+def _primal_solve(a, mask, U, max_iter, active=True) -> _Solved:
+    """Fallback: the K gauge LPs and the d+ LP each by the two-phase primal simplex from scratch (ONE set).
+
+    Several times slower than :func:`_chain_solve` (K tableaus per pivot) but
+    with no round-off carried from LP to LP; used only for the sets whose
+    chain bases fail verification (float32: about 1 in 250 on the benchmark's
+    workload; none seen in float64). ``active=False`` skips every solve.
+    """
+    dtype, a, U, (c_g, A_g, m_g), (c_p, A_p, b_p, m_p) = _both_lps(a, mask, U)
+    K, W = U.shape[0], a.shape[0]
+    sol_g = jax.vmap(lambda u: solve_lp(c_g, A_g, u, m_g, max_iter=max_iter, active=active))(U)
+    ok_g = sol_g.status == LP_OPTIMAL
+    fc = jnp.all(ok_g)
+    sol_p = solve_lp(c_p, A_p, b_p, m_p, max_iter=max_iter, active=active & ~fc)
+    basis_art_g = jnp.arange(W, W + 6, dtype=jnp.int32)
+    k_star = jnp.argmax(jnp.where(ok_g, sol_g.objective, -jnp.inf)).astype(jnp.int32)
+    ok_p = sol_p.status == LP_OPTIMAL
+    dp_empty = sol_p.status == LP_INFEASIBLE
+    return _Solved(
+        fc=fc,
+        k_star=k_star,
+        basis_g=jnp.where(fc, sol_g.basis[k_star], basis_art_g),
+        sign_g=jnp.where(fc, sol_g.row_sign[k_star], 1.0),
+        ok_p=ok_p,
+        dp_empty=dp_empty,
+        basis_p=jnp.where(ok_p, sol_p.basis, jnp.arange(K + W, K + W + 7, dtype=jnp.int32)),
+        sign_p=sol_p.row_sign,
+        certified=jnp.all(ok_g | (sol_g.status == LP_INFEASIBLE)) & (fc | ok_p | dp_empty),
+        converged=jnp.all(sol_g.status != LP_ITERATION_LIMIT) & (sol_p.status != LP_ITERATION_LIMIT),
+        iterations=jnp.sum(sol_g.iterations, dtype=jnp.int32) + jnp.maximum(sol_p.iterations, 0),
+        needs_fallback=jnp.zeros((), bool),
+    )
+
+
+def _evaluate(a, mask, U, sv: _Solved) -> QDistanceInfo:
+    """Differentiable values from the decided bases (ONE set): ``B x_B = b`` re-solved with live inputs.
+
+    The ray length is set by the largest gauge (the active vertex of Q);
+    failed LPs carry the all-artificial basis (the identity), so that no
+    NaN/inf can leak into gradients.
+    """
+    dtype, a, U, (c_g, A_g, _), (c_p, A_p, b_p, _) = _both_lps(a, mask, U)
+    u_k = jnp.where(sv.fc, U[sv.k_star], jnp.ones((6,), dtype))
+    gamma, _ = objective_from_basis(c_g, A_g, u_k, sv.basis_g, sv.sign_g)
+    d_plus_val, _ = objective_from_basis(c_p, A_p, b_p, sv.basis_p, sv.sign_p)
+    fc = sv.fc
+    tiny = jnp.finfo(dtype).tiny
+    gamma = jnp.where(fc, gamma, 1.0)
+    gamma = jnp.where(gamma > tiny, gamma, tiny)  # gamma > 0 whenever u_k != 0
+    q_in = jnp.where(fc, 1.0 / gamma, 0.0)
+    d_plus_safe = jnp.where(sv.ok_p, jnp.maximum(d_plus_val, 0.0), 0.0)
+    d_plus = jnp.where(sv.dp_empty, jnp.inf, d_plus_safe)
+    q = jnp.where(fc, q_in, jnp.where(sv.dp_empty, -jnp.inf, -d_plus_safe))
+    return QDistanceInfo(
+        q=q,
+        d_minus=jnp.where(fc, -q_in, 0.0),
+        d_plus=d_plus,
+        force_closure=fc,
+        certified=sv.certified,
+        converged=sv.converged,
+        iterations=sv.iterations,
+    )
+
+
 @full_precision
 def q_distance_kernel(
     a: Float[Array, "W 6"],
@@ -121,63 +267,58 @@ def q_distance_kernel(
 ) -> QDistanceInfo:
     """Signed Q-distance of ONE wrench set (3.17); lift with ``jax.vmap``.
 
+    The warm-started dual-simplex chain, then (only where its bases fail
+    verification) the primal fallback, then the differentiable evaluation.
+    Under ``vmap`` the fallback's loop runs as long as any problem of the
+    batch needs it; :func:`q_distance` gathers those problems first instead,
+    so large batches pay for them alone.
+
     Args:
         a: ``(W, 6)`` primitive wrenches (force; torque / lambda).
         mask: ``(W,)`` bool, False for padding.
         U: ``(K, 6)`` vertices of Q (origin in the interior; not checked here).
-        max_iter: static pivot cap per LP (default from :func:`solve_lp`).
+        max_iter: static pivot cap per LP (default from :func:`solve_lp_dual_chain`).
 
     Returns:
         :class:`QDistanceInfo` with scalar fields; differentiable in ``a`` and ``U``.
     """
-    dtype = jnp.result_type(a.dtype, U.dtype)
-    a = a.astype(dtype)
-    U = U.astype(dtype)
-    K, W = U.shape[0], a.shape[0]
     sg = lax.stop_gradient
-    c_g, A_g, m_g = _gauge_lp(a, mask)
-    c_p, A_p, b_p, m_p = _dplus_lp(a, mask, U)
-    sol_g = jax.vmap(lambda u: solve_lp(c_g, sg(A_g), u, m_g, max_iter=max_iter))(sg(U))
-    sol_p = solve_lp(c_p, sg(A_p), b_p, m_p, max_iter=max_iter)
+    sv = _chain_solve(sg(a), mask, sg(U), max_iter)
+    fb = _primal_solve(sg(a), mask, sg(U), max_iter, active=sv.needs_fallback)
+    sv = jax.tree_util.tree_map(lambda x, y: jnp.where(sv.needs_fallback, y, x), sv, fb)
+    return _evaluate(a, mask, U, sv)
 
-    # Differentiable re-evaluation from the bases; failed LPs use the (non-singular)
-    # all-artificial basis so that no NaN/inf can leak into gradients.
-    ok_g = sol_g.status == LP_OPTIMAL  # (K,)
-    basis_g = jnp.where(ok_g[:, None], sol_g.basis, jnp.arange(W, W + 6, dtype=sol_g.basis.dtype)[None, :])
-    gamma, _ = jax.vmap(lambda u, bs, sgn: objective_from_basis(c_g, A_g, u, bs, sgn))(U, basis_g, sol_g.row_sign)
-    ok_p = sol_p.status == LP_OPTIMAL
-    basis_p = jnp.where(ok_p, sol_p.basis, jnp.arange(K + W, K + W + 7, dtype=sol_p.basis.dtype))
-    d_plus_val, _ = objective_from_basis(c_p, A_p, b_p, basis_p, sol_p.row_sign)
 
-    tiny = jnp.finfo(dtype).tiny
-    fc = jnp.all(ok_g)
-    gamma = jnp.where(ok_g, gamma, 1.0)
-    gamma = jnp.where(gamma > tiny, gamma, tiny)  # gamma > 0 whenever u_k != 0
-    rho = 1.0 / gamma
-    q_in = jnp.min(jnp.where(ok_g, rho, jnp.inf))
-    q_in = jnp.where(fc, q_in, 0.0)
+@full_precision
+def _q_block(w, mask, U, max_iter):
+    """One block of problems: the chain vmapped, the fallback on the gathered failures only, then the values.
 
-    dp_empty = sol_p.status == LP_INFEASIBLE  # only when every wrench is masked
-    d_plus_safe = jnp.where(ok_p, jnp.maximum(d_plus_val, 0.0), 0.0)
-    d_plus = jnp.where(dp_empty, jnp.inf, d_plus_safe)
+    The failures are solved ``F = max(8, size // 32)`` at a time in a
+    ``while_loop`` (usually zero or one round), so the primal fallback's many
+    pivots are paid for those problems alone, not by the whole block in lock
+    step. Only bases and flags pass through the loops; the differentiable
+    values are evaluated afterwards.
+    """
+    size = w.shape[0]
+    shared_U = U.ndim == 2
+    u_ax = None if shared_U else 0
+    sg = lax.stop_gradient
+    w0, U0 = sg(w), sg(U)
+    sv = jax.vmap(lambda w_, m_, U_: _chain_solve(w_, m_, U_, max_iter), in_axes=(0, 0, u_ax))(w0, mask, U0)
+    F = min(size, max(8, size // 32))
 
-    q = jnp.where(fc, q_in, jnp.where(dp_empty, -jnp.inf, -d_plus_safe))
-    # Consistency: d+ of a force-closure set is 0 up to the LP tolerance.
-    eps = jnp.finfo(dtype).eps
-    scale = jnp.maximum(jnp.max(jnp.where(mask[:, None], jnp.abs(a), 0.0)), jnp.max(jnp.abs(U)))
-    consistent = jnp.where(fc, sg(d_plus_safe) <= (eps**0.5) * jnp.maximum(scale, 1.0), True)
-    expected = ok_g | (sol_g.status == LP_INFEASIBLE)
-    certified = jnp.all(expected) & (ok_p | dp_empty) & consistent
-    converged = jnp.all(sol_g.status != LP_ITERATION_LIMIT) & (sol_p.status != LP_ITERATION_LIMIT)
-    return QDistanceInfo(
-        q=q,
-        d_minus=jnp.where(fc, -q_in, 0.0),
-        d_plus=d_plus,
-        force_closure=fc,
-        certified=certified,
-        converged=converged,
-        iterations=jnp.maximum(jnp.max(sol_g.iterations), sol_p.iterations),
-    )
+    def cond(sv):
+        return jnp.any(sv.needs_fallback)
+
+    def body(sv):
+        idx = jnp.nonzero(sv.needs_fallback, size=F, fill_value=size)[0]
+        take = jnp.minimum(idx, size - 1)
+        Ub = U0 if shared_U else U0[take]
+        sub = jax.vmap(lambda w_, m_, U_: _primal_solve(w_, m_, U_, max_iter), in_axes=(0, 0, u_ax))(w0[take], mask[take], Ub)
+        return jax.tree_util.tree_map(lambda full, part: full.at[idx].set(part, mode="drop"), sv, sub)
+
+    sv = lax.while_loop(cond, body, sv)
+    return jax.vmap(_evaluate, in_axes=(0, 0, u_ax, 0))(w, mask, U, sv)
 
 
 def _unpack(ws) -> tuple:
@@ -244,16 +385,15 @@ def _bucket(size: int, chunk: int) -> int:
 def _q_flat(w, mask, U, *, max_iter, chunk):
     """``(N, W, 6)`` wrench sets, ``(K, 6)`` or ``(N, K, 6)`` Q-sets -> QDistanceInfo of shape (N,)."""
     size = w.shape[0]
-    kern = functools.partial(q_distance_kernel, max_iter=max_iter)
-    if U.ndim == 2:
-        f = lambda args: kern(args[0], args[1], U)  # noqa: E731
-        xs = (w, mask)
-    else:
-        f = lambda args: kern(*args)  # noqa: E731
-        xs = (w, mask, U)
     if size <= chunk:
-        return jax.vmap(lambda *a: f(a))(*xs)
-    return lax.map(f, xs, batch_size=chunk)
+        return _q_block(w, mask, U, max_iter)
+    n = size // chunk  # _bucket pads to a multiple of chunk
+    split = lambda x: x.reshape((n, chunk) + x.shape[1:])  # noqa: E731
+    if U.ndim == 2:
+        out = lax.map(lambda xs: _q_block(xs[0], xs[1], U, max_iter), (split(w), split(mask)))
+    else:
+        out = lax.map(lambda xs: _q_block(xs[0], xs[1], xs[2], max_iter), (split(w), split(mask), split(U)))
+    return jax.tree_util.tree_map(lambda x: x.reshape((size,) + x.shape[2:]), out)
 
 
 def _q_batch(w, mask, U, *, max_iter, chunk):
