@@ -64,15 +64,21 @@ class Buffers(NamedTuple):
         fmax: facet slots.
         vismax: visible facets removed in one step.
         hmax: horizon ridges (= new facets) in one step.
+        iter_cap: search iterations after which an uncertified problem stops
+            (flagged uncertified, to be retried with larger buffers); 0: no cap.
+            A batched (vmapped) search runs in lock step until its slowest
+            problem stops, so a cap on a first pass with small buffers bounds
+            the cost of the whole batch by the common case.
     """
 
     vmax: int = 64
     fmax: int = 1024
     vismax: int = 128
     hmax: int = 256
+    iter_cap: int = 0
 
     def scaled(self, k: int) -> "Buffers":
-        """Buffers ``k`` times larger (``vmax`` is capped at 64 by the ridge keys)."""
+        """Buffers ``k`` times larger (``vmax`` is capped at 64 by the ridge keys), without an iteration cap."""
         return Buffers(min(64, self.vmax * k), self.fmax * k, self.vismax * k, self.hmax * k)
 
 
@@ -291,7 +297,7 @@ def epa_search(
         :class:`EpaOut`; not differentiable (callers recompute the value from
         ``facet_vertex_ids``).
     """
-    vmax, fmax, vismax, hmax = buffers
+    vmax, fmax, vismax, hmax, iter_cap = buffers
     assert vmax <= 1 << _BITS
     dtype = w.dtype
     G = member.shape[0]
@@ -354,6 +360,8 @@ def epa_search(
         slots = compact(free, hmax, fmax)
         slots = jnp.where(h_ok, slots, fmax)  # out of range -> dropped
         overflow = (nv >= vmax) | (nvis > vismax) | (nh > hmax) | (nh > nfree)
+        if iter_cap:
+            overflow = overflow | (st["it"] + 1 >= iter_cap)
         stop = stop_cert | overflow
         upd = ~stop
 

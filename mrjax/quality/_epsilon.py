@@ -31,9 +31,16 @@ from mrjax.quality._epa import DEFAULT_BUFFERS, SAFE_BUFFERS, Buffers, epa_searc
 from mrjax._precision import full_precision
 
 NORMS = ("L1", "Linf", "Linf_sum")
-#: First-pass buffers of the eager API: enough for ~90% of 48-wrench pair sets; overflowing problems are
-#: retried with DEFAULT_BUFFERS, then 2x and 4x larger ones.
-FAST_BUFFERS = Buffers(vmax=64, fmax=512, vismax=64, hmax=128)
+#: The eager API's first passes, each later one only on the problems the earlier left uncertified
+#: (a vmapped search runs in lock step until its slowest problem stops: small buffers and an iteration
+#: cap make the common case cheap for the whole batch). Measured on 4,096 pair sets of the 395 x 395
+#: benchmark table (48 wrenches): iterations median 10 / 99% 19 / max 24; facets median 195 / 99% 577 /
+#: max 828; 87% finish in the first pass, 99% by the second.
+FIRST_PASSES = (
+    Buffers(vmax=32, fmax=384, vismax=64, hmax=128, iter_cap=14),
+    Buffers(vmax=64, fmax=640, vismax=96, hmax=160, iter_cap=20),
+)
+#: Then DEFAULT_BUFFERS, 2x and 4x larger ones, without a cap.
 RETRY_BUFFERS = (DEFAULT_BUFFERS, DEFAULT_BUFFERS.scaled(2), DEFAULT_BUFFERS.scaled(4))
 #: Incremented each time ``epsilon_kernel`` is traced (tests check it traces once per shape).
 TRACE_COUNT = {"epsilon_kernel": 0}
@@ -221,8 +228,8 @@ def epsilon_info(
     """Exact epsilon (3.16) with diagnostics, over any batch shape.
 
     Eagerly, problems are solved in chunks of ``chunk_size`` with small
-    buffers first; any problem whose buffers overflowed is recomputed with
-    larger ones, and :class:`NotCertifiedError` is raised if even the largest
+    buffers and an iteration cap first (:data:`FIRST_PASSES`); any problem
+    left uncertified is recomputed with larger buffers (:data:`RETRY_BUFFERS`), and :class:`NotCertifiedError` is raised if even the largest
     fail. Under ``jit``/``grad`` (traced inputs) one vmapped pass with
     ``buffers`` (default :data:`SAFE_BUFFERS`, twice the measured maxima) runs; uncertified entries keep
     ``certified=False`` with a lower bound and a ``RuntimeWarning`` is issued.
@@ -267,14 +274,15 @@ def epsilon_info(
         chunk = int(chunk_size or _default_chunk())
         if chunk < 1:
             raise InputError(f"chunk_size: expected a positive int, got {chunk_size!r}")
-        first = buffers or FAST_BUFFERS
+        passes = ((buffers,) if buffers else FIRST_PASSES) + tuple(RETRY_BUFFERS)
+        first = passes[0]
         r = _run_chunks(w, mask, cidx, gv, buffers=first, chunk=chunk, **kw)
-        for buf in RETRY_BUFFERS:
+        for buf in passes[1:]:
             bad = np.flatnonzero(~np.asarray(r.certified))
             if bad.size == 0:
                 break
-            if buf.fmax <= first.fmax and buf.hmax <= first.hmax:
-                continue
+            if buffers and not first.iter_cap and buf.fmax <= first.fmax and buf.hmax <= first.hmax:
+                continue  # no larger than the caller's first pass
             rr = _run_chunks(w[bad], mask[bad], cidx, gv, buffers=buf, chunk=chunk, **kw)
             r = jax.tree.map(lambda a, b: a.at[bad].set(b), r, rr)
         bad = np.flatnonzero(~np.asarray(r.certified))

@@ -243,27 +243,34 @@ def _kernel(kind: str, norm: str, n_contacts: int, buffers, signed: bool):
     return k
 
 
-def _recompute_uncertified(out, ws_list, kind, norm, U, lam, signed, buffers):
-    """Recompute the cells a fixed-buffer kernel could not certify, with 2x then 4x buffers.
+def _recompute_uncertified(out, ws_list, kind, norm, U, lam, signed, retries, chunk_size):
+    """Recompute the cells a fixed-buffer kernel could not certify, with each of ``retries`` (buffers) in turn.
 
-    Reuses the cached chunk evaluator of :func:`_chunk_fn` on the listed cells only.
+    Reuses the cached chunk evaluator of :func:`_chunk_fn` on the listed cells
+    only, ``chunk_size`` at a time, padded to a power of two (few compiled shapes).
     """
     bad = np.argwhere(~np.asarray(out["certified"]))
     if bad.size == 0 or (kind == "q" and signed):
         return out
     n_contacts = sum(int(ws.n_contacts) for ws in ws_list)
-    for k in (2, 4):
+    for buf in retries:
         if bad.size == 0:
             break
-        fn = _chunk_fn(_kernel(kind, norm, n_contacts, buffers.scaled(k), False), len(ws_list))
-        res = fn(tuple(ws_list), jnp.asarray(bad.T, jnp.int32), U, lam)
-        v, fc, cert = (np.asarray(res[key]) for key in ("value", "force_closure", "certified"))
-        for n, cell in enumerate(map(tuple, bad)):
-            if cert[n]:
-                out["value"][cell] = v[n]
-                out["force_closure"][cell] = fc[n]
-                out["certified"][cell] = True
-        bad = bad[~cert]
+        fn = _chunk_fn(_kernel(kind, norm, n_contacts, buf, False), len(ws_list))
+        cert_all = np.zeros(len(bad), bool)
+        for s in range(0, len(bad), chunk_size):
+            part = bad[s : s + chunk_size]
+            n = len(part)
+            size = min(chunk_size, max(8, 1 << (n - 1).bit_length()))
+            padded = np.concatenate([part, np.repeat(part[:1], size - n, axis=0)]) if size > n else part
+            res = fn(tuple(ws_list), jnp.asarray(padded.T, jnp.int32), U, lam)
+            v, fc, cert = (np.asarray(res[key])[:n] for key in ("value", "force_closure", "certified"))
+            cells = tuple(part[cert].T)
+            out["value"][cells] = v[cert]
+            out["force_closure"][cells] = fc[cert]
+            out["certified"][cells] = True
+            cert_all[s : s + n] = cert
+        bad = bad[~cert_all]
     return out
 
 
@@ -306,8 +313,10 @@ def tuple_table(
         torque_scale: ``"combined"``, ``"own"`` or a float (module docstring).
         signed: for task metrics, return the signed Q-distance.
         chunk_size: combinations per kernel call (memory bound).
-        buffers: EPA buffers (default ``mrjax.quality.DEFAULT_BUFFERS``);
-            uncertified cells are recomputed with 2x and 4x larger buffers.
+        buffers: EPA buffers of the first pass; uncertified cells are
+            recomputed with 2x and 4x larger ones. Default: the staged passes
+            of :func:`mrjax.quality.epsilon_info` (small buffers with an
+            iteration cap, then larger ones, only on the cells left uncertified).
         shard: shard each chunk over all devices present.
 
     Returns:
@@ -321,18 +330,21 @@ def tuple_table(
     >>> mq.pair_table(ws, ws).shape
     (2, 2)
     """
-    from mrjax.quality._epa import DEFAULT_BUFFERS
+    from mrjax.quality._epsilon import FIRST_PASSES, RETRY_BUFFERS
 
     ws_list = _as_list(wrench_sets)
     _check_torque_scale(torque_scale)
     dtype = ws_list[0].w.dtype
     kind, norm, U, label = _metric_spec(metric, dtype)
-    buffers = buffers or DEFAULT_BUFFERS
+    if buffers:
+        retries = (buffers.scaled(2), buffers.scaled(4))
+    else:
+        buffers, retries = FIRST_PASSES[0], FIRST_PASSES[1:] + tuple(RETRY_BUFFERS)
     n_contacts = sum(int(ws.n_contacts) for ws in ws_list)
     kern = _kernel(kind, norm, n_contacts, buffers, signed)
     out = combination_apply(kern, ws_list, U, torque_scale=torque_scale, chunk_size=chunk_size, shard=shard)
     out = {k: np.array(v) for k, v in out.items()}
-    out = _recompute_uncertified(out, ws_list, kind, norm, U, _lam_args(torque_scale, dtype), signed, buffers)
+    out = _recompute_uncertified(out, ws_list, kind, norm, U, _lam_args(torque_scale, dtype), signed, retries, chunk_size)
     if not out["certified"].all():
         import warnings
 
