@@ -215,8 +215,11 @@ def test_dual_chain_inactive_and_stop_on_infeasible():
     sol = solve_lp_dual_chain(c, A, B)
     assert sol.status.tolist() == [LP_OPTIMAL] * 3 and sol.objective.tolist() == [2.0, 0.0, 3.0]
     A2 = jnp.array([[1.0, 1.0, 1.0]])  # x >= 0: a negative rhs is infeasible
-    sol = solve_lp_dual_chain(c, A2, B, stop_on_infeasible=True)
+    sol = solve_lp_dual_chain(c, A2, B, stop_on_infeasible=True, dynamic_order=False)
     assert sol.status.tolist() == [LP_OPTIMAL, LP_INFEASIBLE, -1]
+    # dynamic order: the feasible third rhs is closer to the first's optimum, so it is solved before the stop
+    sol = solve_lp_dual_chain(c, A2, B, stop_on_infeasible=True)
+    assert sol.status.tolist() == [LP_OPTIMAL, LP_INFEASIBLE, LP_OPTIMAL] and sol.objective.tolist()[2] == 0.0  # x3 = 3 at cost 0
     off = solve_lp_dual_chain(c, A2, B, active=False)
     assert off.status.tolist() == [-1, -1, -1] and int(off.iterations) == 0
     # the primal solver's skip switch

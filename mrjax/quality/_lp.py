@@ -376,6 +376,7 @@ def solve_lp_dual_chain(
     degenerate_switch: int = 8,
     stop_on_infeasible: bool = False,
     active=True,
+    dynamic_order: bool = True,
 ) -> DualChainSolution:
     """``min c^T x s.t. A x = b_k, x >= 0`` for the columns ``b_k`` of ``B``, in turn, by the dual simplex (ONE matrix; vmap to batch).
 
@@ -406,6 +407,9 @@ def solve_lp_dual_chain(
         max_iter: static pivot cap per LP of the chain (default ``max(64, 6 (m + n))``).
         degenerate_switch: static, see above.
         stop_on_infeasible: static; end the chain at the first infeasible LP.
+        dynamic_order: static; after each LP take next the pending right-hand
+            side with the least total infeasibility ``sum min(B^-1 b_k, 0)`` at
+            the current basis (fewer pivots, measured), instead of column order.
         active: bool scalar (may be traced); False skips the problem (every
             status -1, no pivot): under ``vmap`` a batch then iterates only as
             long as its active problems need.
@@ -443,7 +447,7 @@ def solve_lp_dual_chain(
         return s[2] < R
 
     def body(s):
-        T, basis, k, itk, it, ndeg, redundant, obj, bases, status = s
+        T, basis, k, itk, it, ndeg, redundant, obj, bases, status, done = s
         v = jnp.take(T[:m, n:], k, axis=1)
         art = basis >= n
         free = art & ~redundant
@@ -495,12 +499,20 @@ def solve_lp_dual_chain(
         obj = jnp.where(here, jnp.where(optimal_k, zk, jnp.where(infeasible_k, jnp.inf, 0.0)), obj)
         bases = jnp.where(here[:, None], basis[None, :], bases)
         stop = (infeasible_k & stop_on_infeasible) | (limit_k & ~optimal_k)
-        k = jnp.where(stop, R, jnp.where(finish, k + 1, k))
+        done = done | here
+        if dynamic_order:
+            # next: the pending right-hand side closest to feasible at the current basis (fewest pivots)
+            infeas = jnp.sum(jnp.minimum(T[:m, n:], 0.0), axis=0)
+            k_next = jnp.argmax(jnp.where(done, -jnp.inf, infeas)).astype(jnp.int32)
+            k_next = jnp.where(jnp.all(done), R, k_next)
+        else:
+            k_next = k + 1
+        k = jnp.where(stop, R, jnp.where(finish, k_next, k))
         regular = do & ~any_free
         ndeg = jnp.where(regular, jnp.where(theta <= tol.ratio, ndeg + 1, 0), jnp.where(finish, 0, ndeg))
         itk = jnp.where(finish, 0, itk + do.astype(jnp.int32))
         it = it + do.astype(jnp.int32)
-        return T, basis, k, itk, it, ndeg, redundant, obj, bases, status
+        return T, basis, k, itk, it, ndeg, redundant, obj, bases, status, done
 
     basis0 = jnp.arange(n, n + m, dtype=jnp.int32)
     s0 = (
@@ -514,9 +526,10 @@ def solve_lp_dual_chain(
         jnp.zeros((R,), dtype),
         jnp.broadcast_to(basis0, (R, m)),
         jnp.full((R,), -1, jnp.int32),
+        jnp.zeros((R,), bool),
     )
     out = lax.while_loop(cond, body, s0)
-    _, _, _, _, it, _, _, obj, bases, status = out
+    _, _, _, _, it, _, _, obj, bases, status, _ = out
     return DualChainSolution(objective=obj, basis=bases, status=status, iterations=it)
 
 
