@@ -26,7 +26,7 @@ are >= 0, so the dual simplex needs no phase 1 (``y = 0`` is dual feasible)
 and each optimum is a dual-feasible start for the next vertex: one
 warm-started chain (:func:`mrjax.quality._lp.solve_lp_dual_chain`, one
 6 x (W + K) tableau) replaces K two-phase primal solves (K tableaus per
-pivot): 8.6x (float64) / 10.5x (float32) faster on a CPU core at equal
+pivot): 5.0x (float64) / 11x (float32) faster on a CPU core at equal
 results (max difference 9e-16 in float64). The d+ LP (7 x (K + W), also
 c >= 0) is solved by the same dual simplex, only where the origin is not
 interior. Every optimal basis is then verified from the original data
