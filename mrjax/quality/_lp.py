@@ -226,6 +226,22 @@ def _simplex(T, basis, col_mask, n, tol, max_iter, degenerate_switch, active=Tru
     return T, basis, status, it
 
 
+def _standard_form(c, A, b, col_mask, max_iter):
+    """Common float dtype, cast inputs, default pivot cap and mask, masked columns zeroed (both solvers)."""
+    dtype = jnp.result_type(c.dtype, A.dtype, b.dtype)
+    if not jnp.issubdtype(dtype, jnp.floating):
+        dtype = jnp.result_type(float)
+    c, A, b = c.astype(dtype), A.astype(dtype), b.astype(dtype)
+    m, n = A.shape
+    if max_iter is None:
+        max_iter = max(64, 6 * (m + n))
+    if col_mask is None:
+        col_mask = jnp.ones((n,), dtype=bool)
+    A = jnp.where(col_mask[None, :], A, 0.0)
+    c = jnp.where(col_mask, c, 0.0)
+    return dtype, c, A, b, col_mask, max_iter
+
+
 @full_precision
 def solve_lp(
     c: Float[Array, "n"],
@@ -260,19 +276,8 @@ def solve_lp(
     >>> float(sol.objective), int(sol.status)
     (2.0, 0)
     """
-    dtype = jnp.result_type(c.dtype, A.dtype, b.dtype)
-    if not jnp.issubdtype(dtype, jnp.floating):
-        dtype = jnp.result_type(float)
-    c = c.astype(dtype)
-    A = A.astype(dtype)
-    b = b.astype(dtype)
+    dtype, c, A, b, col_mask, max_iter = _standard_form(c, A, b, col_mask, max_iter)
     m, n = A.shape
-    if max_iter is None:
-        max_iter = max(64, 6 * (m + n))
-    if col_mask is None:
-        col_mask = jnp.ones((n,), dtype=bool)
-    A = jnp.where(col_mask[None, :], A, 0.0)
-    c = jnp.where(col_mask, c, 0.0)
     tol = lp_tolerances(A, b, c)
 
     sign = jnp.where(b < 0, -1.0, 1.0).astype(dtype)
@@ -422,20 +427,9 @@ def solve_lp_dual_chain(
     >>> sol.objective.tolist(), sol.status.tolist()
     ([2.0, 3.0], [0, 0])
     """
-    dtype = jnp.result_type(c.dtype, A.dtype, B.dtype)
-    if not jnp.issubdtype(dtype, jnp.floating):
-        dtype = jnp.result_type(float)
-    c = c.astype(dtype)
-    A = A.astype(dtype)
-    B = B.astype(dtype)
+    dtype, c, A, B, col_mask, max_iter = _standard_form(c, A, B, col_mask, max_iter)
     m, n = A.shape
     R = B.shape[1]
-    if max_iter is None:
-        max_iter = max(64, 6 * (m + n))
-    if col_mask is None:
-        col_mask = jnp.ones((n,), dtype=bool)
-    A = jnp.where(col_mask[None, :], A, 0.0)
-    c = jnp.where(col_mask, c, 0.0)
     tol = lp_tolerances(A, B, c)
     tol_h = (jnp.finfo(dtype).eps ** 0.7) * jnp.maximum(jnp.max(jnp.abs(c)), 1.0)
     T = jnp.concatenate([jnp.concatenate([A, B], axis=1), jnp.concatenate([c, jnp.zeros((R,), dtype)])[None, :]], axis=0)
