@@ -101,7 +101,7 @@ def run(quick: bool) -> dict:
             err = float(np.max(np.abs(q[:n_ref] - ref)))
             rows.append(
                 dict(
-                    what=f"signed Q-distance, 12-vertex Q, 48 wrenches ({dtype})",
+                    what=f"signed Q-distance, 12-vertex Q, 48 wrenches ({dtype}) — dual chain",
                     size=N,
                     dtype=dtype,
                     figure=rate,
@@ -110,6 +110,27 @@ def run(quick: bool) -> dict:
                     ratio=rate / base_rate,
                 )
             )
+            if on_gpu and not quick:
+                # one vmapped block of all N sets (fewer lock-step pivots in sequence) against the default chunks
+                def call_one():
+                    info1 = q_distance_info(wd, Ud, validate=False, chunk=N)
+                    info1.q.block_until_ready()
+                    return info1
+
+                info1 = call_one()
+                t1 = timeit(call_one, repeat=3, warmup=0)
+                rows.append(
+                    dict(
+                        what=f"same, dual chain in one block of {N} (chunk={N}) ({dtype})",
+                        size=N,
+                        dtype=dtype,
+                        figure=N / t1["median"],
+                        unit="pair evaluations/s",
+                        baseline=rate,
+                        ratio=(N / t1["median"]) / rate,
+                    )
+                )
+                notes.append(f"{dtype}: chunk {N} vs default: max |dq| {float(np.max(np.abs(np.asarray(info1.q) - np.asarray(info.q)))):.1e}")
             primal = jax.jit(
                 jax.vmap(lambda a, m: _evaluate(a, m, Ud, _primal_solve(a, m, Ud, None)))
             )
@@ -118,7 +139,6 @@ def run(quick: bool) -> dict:
             primal(wd[:n_p], mask[:n_p]).q.block_until_ready()
             tp = timeit(lambda: primal(wd[:n_p], mask[:n_p]).q.block_until_ready(), repeat=1 if quick else 2, warmup=0)
             rate_p = n_p / tp["median"]
-            rows[-1]["what"] += " — dual chain"
             rows.append(
                 dict(
                     what=f"same, primal two-phase simplex per LP (previous method, the fallback) ({dtype})",
@@ -131,7 +151,7 @@ def run(quick: bool) -> dict:
                 )
             )
             notes.append(
-                f"{dtype}: dual chain / primal per LP = {rate / rate_p:.1f}x; first call (compile + run) {t_first:.1f} s; median {tm['median'] * 1e3:.1f} ms per batch of {N}; "
+                f"{dtype}: dual chain / primal per LP = {rate / rate_p:.1f}x (chunk 16384); first call (compile + run) {t_first:.1f} s; median {tm['median'] * 1e3:.1f} ms per batch of {N}; "
                 f"force closure {np.mean(np.asarray(info.force_closure)):.0%}, certified {np.mean(np.asarray(info.certified)):.2%}, "
                 f"pivots per set max {int(np.max(np.asarray(info.iterations)))} / mean {np.mean(np.asarray(info.iterations)):.1f}; "
                 f"max |q - HiGHS| on {n_ref} problems {err:.2e}"
