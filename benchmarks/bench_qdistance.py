@@ -1,9 +1,11 @@
 """Signed Q-distance throughput: mrjax batched simplex vs scipy linprog (HiGHS) per problem.
 
-Two mrjax rows per dtype: the library's path (a warm-started dual-simplex
-chain over Q's vertices, verified, with the primal fallback on the failures)
-and, as an in-run baseline, the primal fallback alone on every problem (one
-two-phase simplex per LP, the method before the chain).
+mrjax rows per dtype: the library's path (a warm-started dual-simplex chain
+over Q's vertices run through a work queue of lanes, verified, with the primal
+fallback on the failures); the same chains in lock step (vmap; on a GPU also
+other chunk and slot counts), and, as an in-run baseline, the primal fallback
+alone on every problem (one two-phase simplex per LP, the method before the
+chain).
 
 Workload: pair wrench sets of 2 robots x 3 contacts x 8 edges (48 hard-finger
 primitive wrenches), Q = the 12-vertex L1 cross-polytope (radius 0.5), a mix
@@ -101,7 +103,7 @@ def run(quick: bool) -> dict:
             err = float(np.max(np.abs(q[:n_ref] - ref)))
             rows.append(
                 dict(
-                    what=f"signed Q-distance, 12-vertex Q, 48 wrenches ({dtype}) — dual chain",
+                    what=f"signed Q-distance, 12-vertex Q, 48 wrenches ({dtype}) — dual chain, work queue (default)",
                     size=N,
                     dtype=dtype,
                     figure=rate,
@@ -110,27 +112,33 @@ def run(quick: bool) -> dict:
                     ratio=rate / base_rate,
                 )
             )
+            # the same chains in other schedules (lock step: a block runs until its slowest chain ends;
+            # the default is the work queue), measured on the same problems in the same run
             if on_gpu and not quick:
-                # one vmapped block of all N sets (fewer lock-step pivots in sequence) against the default chunks
-                def call_one():
-                    info1 = q_distance_info(wd, Ud, validate=False, chunk=N)
-                    info1.q.block_until_ready()
-                    return info1
+                variants = [("lock step, chunk 16384 (previous default)", 16384, 0), (f"lock step, one block of {N}", N, 0),
+                            ("work queue, 8192 slots", None, 8192), ("work queue, 131072 slots", None, 131072)]
+            else:
+                variants = [("lock step (vmap, no work queue)", None, 0)]
+            for label, ch, sl in variants:
+                def call_v(ch=ch, sl=sl):
+                    info_v = q_distance_info(wd, Ud, validate=False, chunk=ch, slots=sl)
+                    info_v.q.block_until_ready()
+                    return info_v
 
-                info1 = call_one()
-                t1 = timeit(call_one, repeat=3, warmup=0)
+                info_v = call_v()
+                tv = timeit(call_v, repeat=2 if quick else 3, warmup=0)
                 rows.append(
                     dict(
-                        what=f"same, dual chain in one block of {N} (chunk={N}) ({dtype})",
+                        what=f"same, dual chain, {label} ({dtype})",
                         size=N,
                         dtype=dtype,
-                        figure=N / t1["median"],
+                        figure=N / tv["median"],
                         unit="pair evaluations/s",
                         baseline=rate,
-                        ratio=(N / t1["median"]) / rate,
+                        ratio=(N / tv["median"]) / rate,
                     )
                 )
-                notes.append(f"{dtype}: chunk {N} vs default: max |dq| {float(np.max(np.abs(np.asarray(info1.q) - np.asarray(info.q)))):.1e}")
+                notes.append(f"{dtype}, {label}: max |dq| to the default {float(np.max(np.abs(np.asarray(info_v.q) - q))):.1e}")
             primal = jax.jit(
                 jax.vmap(lambda a, m: _evaluate(a, m, Ud, _primal_solve(a, m, Ud, None)))
             )
@@ -151,7 +159,7 @@ def run(quick: bool) -> dict:
                 )
             )
             notes.append(
-                f"{dtype}: dual chain / primal per LP = {rate / rate_p:.1f}x (chunk 16384); first call (compile + run) {t_first:.1f} s; median {tm['median'] * 1e3:.1f} ms per batch of {N}; "
+                f"{dtype}: dual chain (default schedule) / primal per LP = {rate / rate_p:.1f}x; first call (compile + run) {t_first:.1f} s; median {tm['median'] * 1e3:.1f} ms per batch of {N}; "
                 f"force closure {np.mean(np.asarray(info.force_closure)):.0%}, certified {np.mean(np.asarray(info.certified)):.2%}, "
                 f"pivots per set max {int(np.max(np.asarray(info.iterations)))} / mean {np.mean(np.asarray(info.iterations)):.1f}; "
                 f"max |q - HiGHS| on {n_ref} problems {err:.2e}"

@@ -44,7 +44,7 @@ Tolerances follow the dtype (``jnp.finfo``) and the problem's scale.
 from __future__ import annotations
 
 import functools
-from typing import Optional
+from typing import Callable, NamedTuple, Optional
 
 import jax
 import jax.numpy as jnp
@@ -69,6 +69,7 @@ __all__ = [
     "objective_from_basis",
     "DualChainSolution",
     "solve_lp_dual_chain",
+    "solve_lp_dual_chain_queue",
 ]
 
 LP_OPTIMAL = 0
@@ -427,104 +428,244 @@ def solve_lp_dual_chain(
     >>> sol.objective.tolist(), sol.status.tolist()
     ([2.0, 3.0], [0, 0])
     """
-    dtype, c, A, B, col_mask, max_iter = _standard_form(c, A, B, col_mask, max_iter)
+    st = _ChainStatic(*_chain_shape(c, A, B, max_iter), degenerate_switch, stop_on_infeasible, dynamic_order)
+    consts, s0 = _chain_init(c, A, B, col_mask, st, active)
+    out = lax.while_loop(lambda s: s.k < st.R, lambda s: _chain_step(consts, s, st), s0)
+    return _chain_result(out)
+
+
+class _ChainStatic(NamedTuple):
+    """Static sizes and options of one dual-simplex chain."""
+
+    m: int
+    n: int
+    R: int
+    max_iter: int
+    degenerate_switch: int
+    stop_on_infeasible: bool
+    dynamic_order: bool
+
+
+def _chain_shape(c, A, B, max_iter):
     m, n = A.shape
-    R = B.shape[1]
+    return m, n, B.shape[1], (max(64, 6 * (m + n)) if max_iter is None else max_iter)
+
+
+@jdc.pytree_dataclass
+class _ChainConsts:
+    """Per-problem constants of the chain's pivots."""
+
+    col_mask: Bool[Array, "n"]
+    tol: LPTolerances
+    tol_h: Float[Array, ""]
+
+
+@jdc.pytree_dataclass
+class _ChainState:
+    """Per-problem state of the chain (one pivot per :func:`_chain_step`)."""
+
+    T: Float[Array, "m1 nR"]
+    basis: Int[Array, "m"]
+    k: Int[Array, ""]  # the right-hand side being solved; R when the chain is over
+    itk: Int[Array, ""]
+    it: Int[Array, ""]
+    ndeg: Int[Array, ""]
+    redundant: Bool[Array, "m"]
+    obj: Float[Array, "R"]
+    bases: Int[Array, "R m"]
+    status: Int[Array, "R"]
+    done: Bool[Array, "R"]
+
+
+def _chain_init(c, A, B, col_mask, st: _ChainStatic, active=True):
+    """Tableau ``[A | B]`` with the cost row, the free-artificial basis and empty results (ONE problem)."""
+    dtype, c, A, B, col_mask, _ = _standard_form(c, A, B, col_mask, st.max_iter)
+    m, n, R = st.m, st.n, st.R
     tol = lp_tolerances(A, B, c)
     tol_h = (jnp.finfo(dtype).eps ** 0.7) * jnp.maximum(jnp.max(jnp.abs(c)), 1.0)
     T = jnp.concatenate([jnp.concatenate([A, B], axis=1), jnp.concatenate([c, jnp.zeros((R,), dtype)])[None, :]], axis=0)
-    big = jnp.iinfo(jnp.int32).max
-    rows = jnp.arange(m)
-    cols = jnp.arange(n)
-
-    def cond(s):
-        return s[2] < R
-
-    def body(s):
-        T, basis, k, itk, it, ndeg, redundant, obj, bases, status, done = s
-        v = jnp.take(T[:m, n:], k, axis=1)
-        art = basis >= n
-        free = art & ~redundant
-        any_free = jnp.any(free)
-        neg = ~art & (v < -tol.feas)
-        bland = ndeg >= degenerate_switch
-        r_free = jnp.where(bland, jnp.argmax(free), jnp.argmax(jnp.where(free, jnp.abs(v), -1.0)))
-        # dual steepest-edge-like pricing: the largest infeasibility relative to its tableau row's norm
-        rn2 = jnp.sum(jnp.where(col_mask[None, :], T[:m, :n] ** 2, 0.0), axis=1)
-        score = jnp.where(neg, v * v / jnp.maximum(rn2, tol.pivot * tol.pivot), -1.0)
-        r_neg = jnp.where(bland, jnp.argmin(jnp.where(neg, basis, big)), jnp.argmax(score))
-        r = jnp.where(any_free, r_free, r_neg)
-        has_row = any_free | jnp.any(neg)
-        # a redundant row (free artificial stuck at 0) with a non-zero value: infeasible for this b_k
-        bad_redundant = jnp.any(redundant & (jnp.abs(v) > tol.feas))
-        row = T[r, :n]
-        vr = v[r]
-        pos_ok = col_mask & (row > tol.pivot)
-        neg_ok = col_mask & (row < -tol.pivot)
-        # direction: the leaving variable moves towards 0 with the dual objective non-decreasing
-        want_pos = jnp.where(any_free, jnp.where(jnp.abs(vr) <= tol.feas, jnp.any(pos_ok), vr > 0), False)
-        elig = jnp.where(want_pos, pos_ok, neg_ok)
-        has_col = jnp.any(elig)
-        # Harris' two-pass ratio test: the bound theta_h lets reduced costs go at most
-        # tol_h below 0, and among the columns within it the largest |pivot| enters
-        d = jnp.maximum(T[m, :n], 0.0)
-        absrow = jnp.abs(row)
-        safe_row = jnp.where(elig, absrow, 1.0)
-        ratio = jnp.where(elig, d / safe_row, jnp.inf)
-        theta = jnp.min(ratio)
-        theta_h = jnp.min(jnp.where(elig, (d + tol_h) / safe_row, jnp.inf))
-        tie = elig & (ratio <= jnp.where(bland, theta + tol.ratio, theta_h))
-        j = jnp.where(bland, jnp.argmax(tie), jnp.argmax(jnp.where(tie, absrow, -1.0)))
-
-        optimal_k = ~has_row & ~bad_redundant
-        newly_redundant = has_row & any_free & ~has_col & (jnp.abs(vr) <= tol.feas)
-        infeasible_k = bad_redundant | (has_row & ~has_col & ~newly_redundant)
-        limit_k = itk >= max_iter
-        do = has_row & has_col & ~bad_redundant & ~limit_k
-        T = jnp.where(do, _pivot(T, r, j), T)
-        basis = jnp.where(do & (rows == r), j.astype(basis.dtype), basis)
-        redundant = redundant | (newly_redundant & (rows == r))
-
-        finish = optimal_k | infeasible_k | (limit_k & ~optimal_k)
-        st = jnp.where(optimal_k, LP_OPTIMAL, jnp.where(infeasible_k, LP_INFEASIBLE, LP_ITERATION_LIMIT)).astype(jnp.int32)
-        here = finish & (jnp.arange(R) == k)
-        status = jnp.where(here, st, status)
-        zk = -jnp.take(T[m, n:], k)
-        obj = jnp.where(here, jnp.where(optimal_k, zk, jnp.where(infeasible_k, jnp.inf, 0.0)), obj)
-        bases = jnp.where(here[:, None], basis[None, :], bases)
-        stop = (infeasible_k & stop_on_infeasible) | (limit_k & ~optimal_k)
-        done = done | here
-        if dynamic_order:
-            # next: the pending right-hand side closest to feasible at the current basis (fewest pivots)
-            infeas = jnp.sum(jnp.minimum(T[:m, n:], 0.0), axis=0)
-            k_next = jnp.argmax(jnp.where(done, -jnp.inf, infeas)).astype(jnp.int32)
-            k_next = jnp.where(jnp.all(done), R, k_next)
-        else:
-            k_next = k + 1
-        k = jnp.where(stop, R, jnp.where(finish, k_next, k))
-        regular = do & ~any_free
-        ndeg = jnp.where(regular, jnp.where(theta <= tol.ratio, ndeg + 1, 0), jnp.where(finish, 0, ndeg))
-        itk = jnp.where(finish, 0, itk + do.astype(jnp.int32))
-        it = it + do.astype(jnp.int32)
-        return T, basis, k, itk, it, ndeg, redundant, obj, bases, status, done
-
     basis0 = jnp.arange(n, n + m, dtype=jnp.int32)
-    s0 = (
-        T,
-        basis0,
-        jnp.where(active, 0, R).astype(jnp.int32),
-        jnp.int32(0),
-        jnp.int32(0),
-        jnp.int32(0),
-        jnp.zeros((m,), bool),
-        jnp.zeros((R,), dtype),
-        jnp.broadcast_to(basis0, (R, m)),
-        jnp.full((R,), -1, jnp.int32),
-        jnp.zeros((R,), bool),
+    s0 = _ChainState(
+        T=T,
+        basis=basis0,
+        k=jnp.where(active, 0, R).astype(jnp.int32),
+        itk=jnp.int32(0),
+        it=jnp.int32(0),
+        ndeg=jnp.int32(0),
+        redundant=jnp.zeros((m,), bool),
+        obj=jnp.zeros((R,), dtype),
+        bases=jnp.broadcast_to(basis0, (R, m)),
+        status=jnp.full((R,), -1, jnp.int32),
+        done=jnp.zeros((R,), bool),
     )
-    out = lax.while_loop(cond, body, s0)
-    _, _, _, _, it, _, _, obj, bases, status, _ = out
-    return DualChainSolution(objective=obj, basis=bases, status=status, iterations=it)
+    return _ChainConsts(col_mask=col_mask, tol=tol, tol_h=tol_h), s0
+
+
+def _chain_step(consts: _ChainConsts, s: _ChainState, st: _ChainStatic) -> _ChainState:
+    """One dual-simplex pivot of the chain, or the end of the current right-hand side's LP (ONE problem)."""
+    m, n, R = st.m, st.n, st.R
+    col_mask, tol, tol_h = consts.col_mask, consts.tol, consts.tol_h
+    T, basis, k, itk, ndeg, redundant = s.T, s.basis, s.k, s.itk, s.ndeg, s.redundant
+    rows = jnp.arange(m)
+    v = jnp.take(T[:m, n:], k, axis=1)
+    art = basis >= n
+    free = art & ~redundant
+    any_free = jnp.any(free)
+    neg = ~art & (v < -tol.feas)
+    bland = ndeg >= st.degenerate_switch
+    r_free = jnp.where(bland, jnp.argmax(free), jnp.argmax(jnp.where(free, jnp.abs(v), -1.0)))
+    # dual steepest-edge-like pricing: the largest infeasibility relative to its tableau row's norm
+    rn2 = jnp.sum(jnp.where(col_mask[None, :], T[:m, :n] ** 2, 0.0), axis=1)
+    score = jnp.where(neg, v * v / jnp.maximum(rn2, tol.pivot * tol.pivot), -1.0)
+    r_neg = jnp.where(bland, jnp.argmin(jnp.where(neg, basis, jnp.iinfo(jnp.int32).max)), jnp.argmax(score))
+    r = jnp.where(any_free, r_free, r_neg)
+    has_row = any_free | jnp.any(neg)
+    # a redundant row (free artificial stuck at 0) with a non-zero value: infeasible for this b_k
+    bad_redundant = jnp.any(redundant & (jnp.abs(v) > tol.feas))
+    row = T[r, :n]
+    vr = v[r]
+    pos_ok = col_mask & (row > tol.pivot)
+    neg_ok = col_mask & (row < -tol.pivot)
+    # direction: the leaving variable moves towards 0 with the dual objective non-decreasing
+    want_pos = jnp.where(any_free, jnp.where(jnp.abs(vr) <= tol.feas, jnp.any(pos_ok), vr > 0), False)
+    elig = jnp.where(want_pos, pos_ok, neg_ok)
+    has_col = jnp.any(elig)
+    # Harris' two-pass ratio test: the bound theta_h lets reduced costs go at most
+    # tol_h below 0, and among the columns within it the largest |pivot| enters
+    d = jnp.maximum(T[m, :n], 0.0)
+    absrow = jnp.abs(row)
+    safe_row = jnp.where(elig, absrow, 1.0)
+    ratio = jnp.where(elig, d / safe_row, jnp.inf)
+    theta = jnp.min(ratio)
+    theta_h = jnp.min(jnp.where(elig, (d + tol_h) / safe_row, jnp.inf))
+    tie = elig & (ratio <= jnp.where(bland, theta + tol.ratio, theta_h))
+    j = jnp.where(bland, jnp.argmax(tie), jnp.argmax(jnp.where(tie, absrow, -1.0)))
+
+    optimal_k = ~has_row & ~bad_redundant
+    newly_redundant = has_row & any_free & ~has_col & (jnp.abs(vr) <= tol.feas)
+    infeasible_k = bad_redundant | (has_row & ~has_col & ~newly_redundant)
+    limit_k = itk >= st.max_iter
+    do = has_row & has_col & ~bad_redundant & ~limit_k
+    T = jnp.where(do, _pivot(T, r, j), T)
+    basis = jnp.where(do & (rows == r), j.astype(basis.dtype), basis)
+    redundant = redundant | (newly_redundant & (rows == r))
+
+    finish = optimal_k | infeasible_k | (limit_k & ~optimal_k)
+    stat = jnp.where(optimal_k, LP_OPTIMAL, jnp.where(infeasible_k, LP_INFEASIBLE, LP_ITERATION_LIMIT)).astype(jnp.int32)
+    here = finish & (jnp.arange(R) == k)
+    status = jnp.where(here, stat, s.status)
+    zk = -jnp.take(T[m, n:], k)
+    obj = jnp.where(here, jnp.where(optimal_k, zk, jnp.where(infeasible_k, jnp.inf, 0.0)), s.obj)
+    bases = jnp.where(here[:, None], basis[None, :], s.bases)
+    stop = (infeasible_k & st.stop_on_infeasible) | (limit_k & ~optimal_k)
+    done = s.done | here
+    if st.dynamic_order:
+        # next: the pending right-hand side closest to feasible at the current basis (fewest pivots)
+        infeas = jnp.sum(jnp.minimum(T[:m, n:], 0.0), axis=0)
+        k_next = jnp.argmax(jnp.where(done, -jnp.inf, infeas)).astype(jnp.int32)
+        k_next = jnp.where(jnp.all(done), R, k_next)
+    else:
+        k_next = k + 1
+    k = jnp.where(stop, R, jnp.where(finish, k_next, k))
+    regular = do & ~any_free
+    ndeg = jnp.where(regular, jnp.where(theta <= tol.ratio, ndeg + 1, 0), jnp.where(finish, 0, ndeg))
+    itk = jnp.where(finish, 0, itk + do.astype(jnp.int32))
+    return _ChainState(
+        T=T, basis=basis, k=k, itk=itk, it=s.it + do.astype(jnp.int32), ndeg=ndeg, redundant=redundant,
+        obj=obj, bases=bases, status=status, done=done,
+    )  # fmt: skip
+
+
+def _chain_result(s: _ChainState) -> DualChainSolution:
+    return DualChainSolution(objective=s.obj, basis=s.bases, status=s.status, iterations=s.it)
+
+
+@full_precision
+def solve_lp_dual_chain_queue(
+    problem: Callable,
+    n_problems: int,
+    active=None,
+    *,
+    slots: int,
+    period: int = 8,
+    max_iter: Optional[int] = None,
+    degenerate_switch: int = 8,
+    stop_on_infeasible: bool = False,
+    dynamic_order: bool = True,
+) -> DualChainSolution:
+    """:func:`solve_lp_dual_chain` for ``n_problems`` problems through a work queue of ``slots`` lanes.
+
+    A vmapped batch of chains runs in lock step until its slowest chain ends
+    (pivot counts vary about 2.5x between problems). Here ``slots`` chains
+    run side by side, and every ``period`` pivots the lanes whose chain ended
+    write their results and load the next pending problem, so the batch costs
+    about ``sum(pivots) / slots`` steps instead of ``n_problems * max(pivots)``
+    lane-pivots. Each problem follows exactly the pivots it would alone: the
+    results equal :func:`solve_lp_dual_chain`'s.
+
+    Args:
+        problem: ``i -> (c, A, B, col_mask)`` for problem ``i`` (a traced int32
+            scalar, ``0 <= i < n_problems``), fixed shapes; ``c >= 0``.
+        n_problems: static count.
+        active: optional ``(n_problems,)`` bool; inactive problems are not
+            solved (status -1, as ``active=False`` in :func:`solve_lp_dual_chain`).
+        slots: static number of lanes (clipped to ``n_problems``).
+        period: static pivots between refills.
+        max_iter, degenerate_switch, stop_on_infeasible, dynamic_order: as in
+            :func:`solve_lp_dual_chain`.
+
+    Returns:
+        :class:`DualChainSolution` with a leading axis of ``n_problems``.
+    """
+    N = int(n_problems)
+    S = max(1, min(int(slots), N))
+    c0, A0, B0, m0 = problem(jnp.int32(0))
+    st = _ChainStatic(*_chain_shape(c0, A0, B0, max_iter), degenerate_switch, stop_on_infeasible, dynamic_order)
+    active = jnp.ones((N,), bool) if active is None else jnp.asarray(active, bool)
+    order = jnp.nonzero(active, size=N, fill_value=N)[0].astype(jnp.int32)  # active problems first
+    n_act = jnp.sum(active, dtype=jnp.int32)
+
+    def load(i):
+        c, A, B, cm = problem(jnp.minimum(i, N - 1))
+        return _chain_init(c, A, B, cm, st, active=i < N)
+
+    def guarded_step(consts, s):
+        new = _chain_step(consts, s, st)
+        return jax.tree_util.tree_map(lambda a, b: jnp.where(s.k < st.R, a, b), new, s)
+
+    lane = jnp.where(jnp.arange(S) < n_act, order[:S], N)
+    consts, state = jax.vmap(load)(lane)
+    res0 = _chain_result(jax.tree_util.tree_map(lambda x: x[0], state))
+    out = jax.tree_util.tree_map(lambda x: jnp.broadcast_to(x, (N,) + x.shape), res0)
+    out = DualChainSolution(
+        objective=jnp.zeros_like(out.objective), basis=out.basis, status=jnp.full_like(out.status, -1),
+        iterations=jnp.zeros_like(out.iterations),
+    )  # fmt: skip
+
+    def cond(carry):
+        return jnp.any(carry[2] < N)
+
+    def body(carry):
+        consts, state, lane, ptr, out = carry
+        state = lax.fori_loop(0, period, lambda _, s: jax.vmap(guarded_step)(consts, s), state)
+        fin = (state.k >= st.R) & (lane < N)
+        res = jax.vmap(_chain_result)(state)
+        idx = jnp.where(fin, lane, N)
+        out = jax.tree_util.tree_map(lambda o, r: o.at[idx].set(r, mode="drop"), out, res)
+        nxt = ptr + jnp.cumsum(fin, dtype=jnp.int32) - 1
+        new_lane = jnp.where(fin, jnp.where(nxt < n_act, order[jnp.minimum(nxt, N - 1)], N), lane)
+
+        def refill(cs):
+            consts, state = cs
+            c_new, s_new = jax.vmap(load)(new_lane)
+            pick = lambda a, b: jnp.where(fin.reshape((S,) + (1,) * (a.ndim - 1)), a, b)  # noqa: E731
+            return jax.tree_util.tree_map(pick, c_new, consts), jax.tree_util.tree_map(pick, s_new, state)
+
+        consts, state = lax.cond(jnp.any(fin), refill, lambda cs: cs, (consts, state))
+        return consts, state, new_lane, ptr + jnp.sum(fin, dtype=jnp.int32), out
+
+    carry = lax.while_loop(cond, body, (consts, state, lane, jnp.minimum(n_act, S), out))
+    return carry[4]
 
 
 @full_precision
