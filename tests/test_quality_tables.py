@@ -126,6 +126,38 @@ def test_task_table_matches_highs(robots):
             assert float(tab.value[i, j]) == 0.0
 
 
+def _dplus_ref(w, U):
+    """d+_Q(0, CH(w)) with HiGHS: min sum rho s.t. U^T rho = w^T alpha, sum alpha = 1, rho, alpha >= 0."""
+    K, W = U.shape[0], w.shape[0]
+    A = np.block([[U.T, -w.T], [np.zeros((1, K)), np.ones((1, W))]])
+    r = linprog(np.r_[np.ones(K), np.zeros(W)], A_eq=A, b_eq=np.r_[np.zeros(6), 1.0], bounds=(0, None), method="highs")
+    assert r.status == 0
+    return r.fun
+
+
+@pytest.mark.parametrize("shard", [True, False])
+def test_signed_task_table_matches_highs(robots, shard):
+    """signed=True: the batched work-queue path (sharded over the 4 host devices or not) against HiGHS per pair."""
+    del robots
+    rng = np.random.default_rng(3)
+    css = [_grasps(rng, 6, 2, 0.3), _grasps(rng, 5, 2, 0.5)]  # few, low-friction contacts: both signs occur
+    wss = [mq.primitive_wrenches(cs) for cs in css]
+    task = mq.load_task("T2")
+    tab = mq.pair_table(wss[0], wss[1], task, signed=True, chunk_size=CHUNK, shard=shard)
+    assert bool(np.all(tab.certified))
+    U = np.asarray(task.vertices)
+    n_out = 0
+    for i in range(6):
+        for j in range(5):
+            w = _combined(css[:2], (i, j))
+            fc = _qhull_eps(w) > 0
+            assert bool(tab.force_closure[i, j]) == fc, (i, j)
+            ref = _q_ref(w, U) if fc else -_dplus_ref(w, U)
+            n_out += not fc
+            assert abs(float(tab.value[i, j]) - ref) <= 1e-7, (i, j, float(tab.value[i, j]), ref)
+    assert 0 < n_out < 30  # both signs occur
+
+
 def test_sharded_equals_unsharded(robots):
     css, wss = robots
     assert len(jax.devices()) == 4  # conftest: 4 host devices

@@ -396,6 +396,11 @@ def check_q_vertices(q_vertices, *, name: str = "q_vertices"):
     return U
 
 
+def default_slots() -> int:
+    """Work-queue lanes of the dual-simplex chains: 256 on a CPU (measured), 32768 on accelerators."""
+    return 32768 if jax.default_backend() != "cpu" else 256
+
+
 def _bucket(size: int, chunk: int) -> int:
     """Padded problem count: 8, 12, 16, 24, 32, ... (2^k and 1.5 * 2^k) up to ``chunk``, then multiples of it.
 
@@ -511,7 +516,7 @@ def q_distance_info(
     dtype = jnp.result_type(w.dtype, U.dtype)
     accel = jax.default_backend() != "cpu"
     chunk = int(chunk if chunk is not None else (262144 if accel else 16384))
-    slots = int(slots if slots is not None else (32768 if accel else 256))
+    slots = int(slots if slots is not None else default_slots())
     if chunk < 1:
         raise InputError(f"chunk: expected a positive int, got {chunk}")
     if slots < 0:

@@ -144,7 +144,7 @@ def combination_apply(
     chunk = min(int(chunk_size), total)
     chunk = int(math.ceil(chunk / n_dev) * n_dev)
     lam = _lam_args(torque_scale, ws_list[0].w.dtype)
-    fn = _chunk_fn(kernel, len(ws_list))
+    fn = _chunk_fn(kernel, len(ws_list), mesh)
     strides = np.cumprod((grid[1:] + (1,))[::-1])[::-1]
     outs = []
     for start in range(0, total, chunk):
@@ -165,9 +165,16 @@ def combination_apply(
 _CHUNK_CACHE: dict = {}
 
 
-def _chunk_fn(kernel, n_robots: int):
-    """One jitted chunk evaluator per (kernel, robot count)."""
-    key = (kernel, n_robots)
+def _chunk_fn(kernel, n_robots: int, mesh=None):
+    """One jitted chunk evaluator per (kernel, robot count, mesh).
+
+    A kernel with ``batched = True`` takes the whole chunk, ``w (B, W, 6)``,
+    ``mask (B, W)``, ``contact_index (W,)``; with several devices it runs on
+    each device's shard of the chunk (``shard_map``), otherwise the
+    single-problem kernel is vmapped (and partitioned by the compiler).
+    """
+    batched = getattr(kernel, "batched", False)
+    key = (kernel, n_robots, mesh if batched else None)
     fn = _CHUNK_CACHE.get(key)
     if fn is None:
 
@@ -175,10 +182,17 @@ def _chunk_fn(kernel, n_robots: int):
             w, mask, cidx = _combine(ws_tuple, [idx_col[r] for r in range(n_robots)], *lam)
             return kernel(w, mask, cidx, extra)
 
-        @jax.jit
-        def fn(ws_tuple, idx, extra, lam):
-            return jax.vmap(lambda col: one(ws_tuple, col, extra, lam), in_axes=1)(idx)
+        def many(ws_tuple, idx, extra, lam):
+            w, mask, cidx = jax.vmap(lambda col: _combine(ws_tuple, [col[r] for r in range(n_robots)], *lam), in_axes=1)(idx)
+            return kernel(w, mask, cidx[0], extra)
 
+        if not batched:
+            fn = jax.jit(lambda ws_tuple, idx, extra, lam: jax.vmap(lambda col: one(ws_tuple, col, extra, lam), in_axes=1)(idx))
+        elif mesh is None:
+            fn = jax.jit(many)
+        else:
+            P = jax.sharding.PartitionSpec
+            fn = jax.jit(jax.shard_map(many, mesh=mesh, in_specs=(P(), P(None, "b"), P(), P()), out_specs=P("b"), check_vma=False))
         _CHUNK_CACHE[key] = fn
     return fn
 
@@ -225,13 +239,16 @@ def _kernel(kind: str, norm: str, n_contacts: int, buffers, signed: bool):
     if k is not None:
         return k
     from mrjax.quality._epsilon import epsilon_kernel
-    from mrjax.quality._qdistance import q_distance_kernel
+    from mrjax.quality._qdistance import _q_block, default_slots
 
     if kind == "q" and signed:
 
         def k(w, mask, cidx, U):
-            r = q_distance_kernel(w, mask, U)
+            # the whole chunk at once: the dual-simplex chains run through the work queue (see _q_block)
+            r = _q_block(w, mask, U, None, default_slots())
             return {"value": r.q, "force_closure": r.force_closure, "certified": r.certified & r.converged}
+
+        k.batched = True
 
     else:
 
