@@ -27,7 +27,11 @@ and each optimum is a dual-feasible start for the next vertex: one
 warm-started chain (:func:`mrjax.quality._lp.solve_lp_dual_chain`, one
 6 x (W + K) tableau) replaces K two-phase primal solves (K tableaus per
 pivot): 5.0x (float64) / 11x (float32) faster on a CPU core at equal
-results (max difference 9e-16 in float64). The d+ LP (7 x (K + W), also
+results (max difference 9e-16 in float64). Pivot counts vary ~2.5x between
+sets, so a batch does not run the chains in lock step (until its slowest
+chain ends) but through a work queue of lanes that are refilled as chains
+end (:func:`mrjax.quality._lp.solve_lp_dual_chain_queue`): another 3.0x
+(float64, 4,096 sets, one CPU core), same pivots and results. The d+ LP (7 x (K + W), also
 c >= 0) is solved by the same dual simplex, only where the origin is not
 interior. Every optimal basis is then verified from the original data
 (:func:`mrjax.quality._lp.verify_basis`); sets that fail (tableau round-off,
