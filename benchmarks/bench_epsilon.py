@@ -87,7 +87,8 @@ def run(quick: bool, chunk_size: int | None = None) -> dict:
     chunk = chunk_size or (32768 if on_gpu else 1024)
     n_all = G * G
     # on a GPU also the table in two chunks (fewer lock-step passes; ~11 GB of search state in float64)
-    chunks = [chunk] + ([-(-n_all // 16) * 8] if on_gpu and not chunk_size and not quick else [])
+    half = -(-n_all // 16) * 8
+    variants = [(chunk, 0)] + ([(half, 0), (half, 16384)] if on_gpu and not chunk_size and not quick else [])
     rows, notes = [], []
     ref_ws = None
     results = {}
@@ -96,16 +97,16 @@ def run(quick: bool, chunk_size: int | None = None) -> dict:
         with ctx:
             ws = _pairs(np.dtype(dtype), G, G)
             n = ws.w.shape[0]
-            for ch in chunks:
-                info = mq.epsilon_info(ws, chunk_size=ch)  # warm-up: compiles every buffer size used
+            for ch, sl in variants:
+                info = mq.epsilon_info(ws, chunk_size=ch, slots=sl)  # warm-up: compiles every buffer size used
                 jax.block_until_ready(info.value)
                 # one timed pass on a CPU (the table takes minutes there), best of two on a GPU
-                t = timeit(lambda: jax.block_until_ready(mq.epsilon_info(ws, chunk_size=ch).value),
+                t = timeit(lambda: jax.block_until_ready(mq.epsilon_info(ws, chunk_size=ch, slots=sl).value),
                            repeat=3 if quick else (2 if on_gpu else 1), warmup=0)
-                results[dtype, ch] = (t["best"], np.asarray(info.value, np.float64))
-                if ch != chunk:
-                    notes.append(f"{dtype} chunk {ch}: max difference to chunk {chunk} "
-                                 f"{float(np.max(np.abs(results[dtype, ch][1] - results[dtype, chunk][1]))):.1e}.")
+                results[dtype, ch, sl] = (t["best"], np.asarray(info.value, np.float64))
+                if (ch, sl) != (chunk, 0):
+                    notes.append(f"{dtype} chunk {ch}, slots {sl}: max difference to the default "
+                                 f"{float(np.max(np.abs(results[dtype, ch, sl][1] - results[dtype, chunk, 0][1]))):.1e}.")
             if dtype == "float64":
                 ref_ws = np.asarray(ws.w)
                 st = {k: np.asarray(getattr(info, k)) for k in ("n_iter", "n_vertices", "max_facets", "max_visible", "max_horizon")}
@@ -128,16 +129,16 @@ def run(quick: bool, chunk_size: int | None = None) -> dict:
         parts = pool.map(_qhull_many, np.array_split(ref_ws[subp], 4 * cores))
         qp = (time.perf_counter() - t0) / len(subp)
     refp = np.concatenate([np.asarray(p) for p in parts])
-    diff64 = float(np.max(np.abs(results["float64", chunk][1][sub1] - ref1)))
-    diffp = float(np.max(np.abs(results["float64", chunk][1][subp] - refp)))
-    diff32 = float(np.max(np.abs(results["float32", chunk][1][sub1] - ref1)))
+    diff64 = float(np.max(np.abs(results["float64", chunk, 0][1][sub1] - ref1)))
+    diffp = float(np.max(np.abs(results["float64", chunk, 0][1][subp] - refp)))
+    diff32 = float(np.max(np.abs(results["float32", chunk, 0][1][sub1] - ref1)))
     size = f"{G}x{G} pairs x 48 wrenches"
     rows.append(dict(what="qhull epsilon, 1 core (subset, extrapolated)", size=size, dtype="float64",
                      figure=q1 * 1e6, unit="us/set", total_s=q1 * n))
     rows.append(dict(what=f"qhull epsilon, {cores} cores multiprocessing (subset, extrapolated)", size=size,
                      dtype="float64", figure=qp * 1e6, unit="us/set", total_s=qp * n))
-    for (dtype, ch), (tt, _) in sorted(results.items()):
-        label = "mrjax exact epsilon (chunked kernel)" + ("" if ch == chunk else f", chunk {ch}")
+    for (dtype, ch, sl), (tt, _) in sorted(results.items()):
+        label = "mrjax exact epsilon (chunked kernel)" + ("" if ch == chunk else f", chunk {ch}") + (f", work queue of {sl} lanes" if sl else "")
         rows.append(dict(what=label, size=size, dtype=dtype, figure=tt / n * 1e6,
                          unit="us/set", total_s=tt, baseline=f"qhull {cores} cores {qp * n:.3g} s",
                          ratio=(qp * n) / tt, ratio_1core=(q1 * n) / tt))

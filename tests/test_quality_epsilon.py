@@ -317,3 +317,30 @@ def test_numpy_reference_wrenches_agree():
     p, nn, mu = random_grasp(rng, 4)
     ws = mq.primitive_wrenches(mq.ContactSet.create(p, nn, mu), n_edges=8, torque_scale=0.7)
     np.testing.assert_allclose(np.asarray(ws.w), np_wrenches(p, nn, mu, 8, 0.7), atol=1e-14)
+
+
+def test_work_queue_path_matches_qhull():
+    """epsilon_info(slots=...) and the batched queue kernel (tables use it on a CPU) against qhull and the default path."""
+    from mrjax.quality._epsilon import epsilon_batch
+
+    rng = np.random.default_rng(21)
+    P, N, MU = _grasps(rng, 40, 4)
+    ws = mq.primitive_wrenches(mq.ContactSet.create(P, N, MU), n_edges=4)
+    ref = np.array([qhull_epsilon(w)[0] for w in np.asarray(ws.w)])
+    default = np.asarray(mq.epsilon(ws))
+    queued = mq.epsilon_info(ws, slots=8)
+    assert bool(np.all(queued.certified))
+    np.testing.assert_allclose(np.asarray(queued.value), ref, atol=1e-9)
+    np.testing.assert_allclose(np.asarray(queued.value), default, atol=1e-12)
+    clear = np.abs(ref) > 1e-9  # qhull's verdict is unreliable at the boundary (epsilon ~ 1e-17)
+    np.testing.assert_array_equal(np.asarray(queued.force_closure)[clear], ref[clear] > 0)
+    assert 0 < int(np.sum(ref > 1e-9)) < 40  # both verdicts occur
+    # gradients through the queue path equal the per-problem kernel's
+    cidx = jnp.asarray(ws.contact_index, jnp.int32)
+    kw = dict(n_contacts=ws.n_contacts, norm="L1")
+    g_q = jax.grad(lambda w: jnp.sum(epsilon_batch(w, ws.mask, cidx, slots=8, **kw).value))(ws.w)
+    g_k = jax.grad(lambda w: jnp.sum(jax.vmap(lambda a, m: mq.epsilon_kernel(a, m, cidx, **kw).value)(w, ws.mask)))(ws.w)
+    assert bool(jnp.all(jnp.isfinite(g_q)))
+    np.testing.assert_allclose(np.asarray(g_q), np.asarray(g_k), atol=1e-9)
+    with pytest.raises(InputError, match="slots"):
+        mq.epsilon_info(ws, slots=-1)

@@ -51,6 +51,7 @@ import jax.numpy as jnp
 from jax import lax
 
 from mrjax._precision import full_precision
+from mrjax._queue import work_queue
 
 DIM = 6
 _BITS = 6  # bits per local vertex index in a ridge key (vmax <= 64)
@@ -297,6 +298,20 @@ def epa_search(
         :class:`EpaOut`; not differentiable (callers recompute the value from
         ``facet_vertex_ids``).
     """
+    ctx, st0 = _epa_init(w, member, gauge_vertices, with_origin, buffers)
+    st = lax.while_loop(lambda st: ~st["done"], lambda st: _epa_step(ctx, st, with_origin, buffers), st0)
+    return _epa_out(ctx, st)
+
+
+def _gauge_fn(ctx):
+    gv = ctx.get("gv")
+    if gv is None:
+        return lambda Nn: jnp.ones(Nn.shape[:-1], ctx["w"].dtype)
+    return lambda Nn: jnp.max(Nn @ gv.T, axis=-1)
+
+
+def _epa_init(w, member, gauge_vertices, with_origin, buffers, active=True):
+    """Problem data (``ctx``) and the initial search state of ONE problem; ``active=False``: an empty, finished one."""
     vmax, fmax, vismax, hmax, iter_cap = buffers
     assert vmax <= 1 << _BITS
     dtype = w.dtype
@@ -304,6 +319,7 @@ def epa_search(
     tau, rank_tol, _ = tolerances(w, member)
 
     X0, I0, ok = initial_simplex(w, member, rank_tol, with_origin)
+    ok = ok & active
     c = jnp.mean(X0, axis=0)
     V = jnp.zeros((vmax, DIM), dtype).at[: DIM + 1].set(X0)
     Vid = jnp.full((vmax, G), -2, jnp.int32).at[: DIM + 1].set(I0.astype(jnp.int32))
@@ -313,88 +329,89 @@ def epa_search(
     N = jnp.zeros((fmax, DIM), dtype).at[: DIM + 1].set(N0)
     D = jnp.zeros((fmax,), dtype).at[: DIM + 1].set(D0)
     act = jnp.zeros((fmax,), bool).at[: DIM + 1].set(True)
-
-    if gauge_vertices is None:
-        gauge = lambda Nn: jnp.ones(Nn.shape[:-1], dtype)  # noqa: E731
-    else:
-        gv = gauge_vertices.astype(dtype)
-        gauge = lambda Nn: jnp.max(Nn @ gv.T, axis=-1)  # noqa: E731
-
-    int_max = jnp.iinfo(jnp.int32).max
-    fidx = jnp.arange(fmax)
-    vrange = jnp.arange(vmax)
-
-    def cond(st):
-        return ~st["done"]
-
-    def body(st):
-        V, Vid, nv, F, N, D, act = st["V"], st["Vid"], st["nv"], st["F"], st["N"], st["D"], st["act"]
-        ratio = jnp.where(act, D / gauge(N), jnp.inf)
-        fs = jnp.argmin(ratio)
-        nf, df = N[fs], D[fs]
-        p, pid = group_support(w, member, nf, with_origin)
-        h = nf @ p
-        dup = jnp.any(jnp.all(Vid == pid[None, :].astype(jnp.int32), axis=-1) & (vrange < nv))
-        stop_cert = (h <= df + tau) | dup
-
-        vis = act & (N @ p > D + tau)
-        nvis = jnp.sum(vis, dtype=jnp.int32)
-        vis_ids = compact(vis, vismax, 0)
-        vis_ok = jnp.arange(vismax) < nvis
-        keys = jnp.where(vis_ok[:, None], _ridge_keys(F[vis_ids]), int_max).reshape(-1)
-        ks = jnp.sort(keys)
-        prev = jnp.concatenate([jnp.full((1,), -1, jnp.int32), ks[:-1]])
-        nxt = jnp.concatenate([ks[1:], jnp.full((1,), -1, jnp.int32)])
-        uniq = (ks != prev) & (ks != nxt) & (ks != int_max)
-        nh = jnp.sum(uniq, dtype=jnp.int32)
-        hpos = compact(uniq, hmax, 0)
-        h_ok = jnp.arange(hmax) < nh
-        ridges = _decode(ks[hpos])  # (hmax, 5)
-        nv_c = jnp.minimum(nv, vmax - 1)
-        newF = jnp.concatenate([ridges, jnp.full((hmax, 1), nv_c, jnp.int32)], axis=-1)
-        V2 = V.at[nv_c].set(p)
-        newN, newD = facet_plane(V2[newF], c)
-
-        free = ~act | vis
-        nfree = jnp.sum(free, dtype=jnp.int32)
-        slots = compact(free, hmax, fmax)
-        slots = jnp.where(h_ok, slots, fmax)  # out of range -> dropped
-        overflow = (nv >= vmax) | (nvis > vismax) | (nh > hmax) | (nh > nfree)
-        if iter_cap:
-            overflow = overflow | (st["it"] + 1 >= iter_cap)
-        stop = stop_cert | overflow
-        upd = ~stop
-
-        act2 = (act & ~vis).at[slots].set(True, mode="drop")
-        F2 = F.at[slots].set(newF, mode="drop")
-        N2 = N.at[slots].set(newN, mode="drop")
-        D2 = D.at[slots].set(newD, mode="drop")
-        sel = lambda a, b: jnp.where(upd, a, b)  # noqa: E731
-        return dict(
-            V=sel(V2, V),
-            Vid=sel(Vid.at[nv_c].set(pid.astype(jnp.int32)), Vid),
-            nv=nv + upd.astype(nv.dtype),
-            F=sel(F2, F),
-            N=sel(N2, N),
-            D=sel(D2, D),
-            act=sel(act2, act),
-            done=stop,
-            cert=stop_cert,
-            fs=fs.astype(jnp.int32),
-            it=st["it"] + 1,
-            max_f=jnp.maximum(st["max_f"], jnp.sum(act2, dtype=jnp.int32) * upd.astype(jnp.int32)),
-            max_vis=jnp.maximum(st["max_vis"], nvis),
-            max_h=jnp.maximum(st["max_h"], nh),
-        )
-
+    ctx = dict(w=w, member=member, tau=tau, c=c, ok=ok)
+    if gauge_vertices is not None:
+        ctx["gv"] = gauge_vertices.astype(dtype)
     st0 = dict(
         V=V, Vid=Vid, nv=jnp.asarray(DIM + 1, jnp.int32), F=F, N=N, D=D, act=act,
         done=~ok, cert=~ok, fs=jnp.asarray(0, jnp.int32), it=jnp.asarray(0, jnp.int32),
         max_f=jnp.asarray(DIM + 1, jnp.int32), max_vis=jnp.asarray(0, jnp.int32), max_h=jnp.asarray(0, jnp.int32),
+    )  # fmt: skip
+    return ctx, st0
+
+
+def _epa_step(ctx, st, with_origin, buffers):
+    """One expansion step of ONE problem (or its certified / overflowed stop)."""
+    vmax, fmax, vismax, hmax, iter_cap = buffers
+    w, member, tau, c = ctx["w"], ctx["member"], ctx["tau"], ctx["c"]
+    gauge = _gauge_fn(ctx)
+    int_max = jnp.iinfo(jnp.int32).max
+    vrange = jnp.arange(vmax)
+    V, Vid, nv, F, N, D, act = st["V"], st["Vid"], st["nv"], st["F"], st["N"], st["D"], st["act"]
+    ratio = jnp.where(act, D / gauge(N), jnp.inf)
+    fs = jnp.argmin(ratio)
+    nf, df = N[fs], D[fs]
+    p, pid = group_support(w, member, nf, with_origin)
+    h = nf @ p
+    dup = jnp.any(jnp.all(Vid == pid[None, :].astype(jnp.int32), axis=-1) & (vrange < nv))
+    stop_cert = (h <= df + tau) | dup
+
+    vis = act & (N @ p > D + tau)
+    nvis = jnp.sum(vis, dtype=jnp.int32)
+    vis_ids = compact(vis, vismax, 0)
+    vis_ok = jnp.arange(vismax) < nvis
+    keys = jnp.where(vis_ok[:, None], _ridge_keys(F[vis_ids]), int_max).reshape(-1)
+    ks = jnp.sort(keys)
+    prev = jnp.concatenate([jnp.full((1,), -1, jnp.int32), ks[:-1]])
+    nxt = jnp.concatenate([ks[1:], jnp.full((1,), -1, jnp.int32)])
+    uniq = (ks != prev) & (ks != nxt) & (ks != int_max)
+    nh = jnp.sum(uniq, dtype=jnp.int32)
+    hpos = compact(uniq, hmax, 0)
+    h_ok = jnp.arange(hmax) < nh
+    ridges = _decode(ks[hpos])  # (hmax, 5)
+    nv_c = jnp.minimum(nv, vmax - 1)
+    newF = jnp.concatenate([ridges, jnp.full((hmax, 1), nv_c, jnp.int32)], axis=-1)
+    V2 = V.at[nv_c].set(p)
+    newN, newD = facet_plane(V2[newF], c)
+
+    free = ~act | vis
+    nfree = jnp.sum(free, dtype=jnp.int32)
+    slots = compact(free, hmax, fmax)
+    slots = jnp.where(h_ok, slots, fmax)  # out of range -> dropped
+    overflow = (nv >= vmax) | (nvis > vismax) | (nh > hmax) | (nh > nfree)
+    if iter_cap:
+        overflow = overflow | (st["it"] + 1 >= iter_cap)
+    stop = stop_cert | overflow
+    upd = ~stop
+
+    act2 = (act & ~vis).at[slots].set(True, mode="drop")
+    F2 = F.at[slots].set(newF, mode="drop")
+    N2 = N.at[slots].set(newN, mode="drop")
+    D2 = D.at[slots].set(newD, mode="drop")
+    sel = lambda a, b: jnp.where(upd, a, b)  # noqa: E731
+    return dict(
+        V=sel(V2, V),
+        Vid=sel(Vid.at[nv_c].set(pid.astype(jnp.int32)), Vid),
+        nv=nv + upd.astype(nv.dtype),
+        F=sel(F2, F),
+        N=sel(N2, N),
+        D=sel(D2, D),
+        act=sel(act2, act),
+        done=stop,
+        cert=stop_cert,
+        fs=fs.astype(jnp.int32),
+        it=st["it"] + 1,
+        max_f=jnp.maximum(st["max_f"], jnp.sum(act2, dtype=jnp.int32) * upd.astype(jnp.int32)),
+        max_vis=jnp.maximum(st["max_vis"], nvis),
+        max_h=jnp.maximum(st["max_h"], nh),
     )
-    st = lax.while_loop(cond, body, st0)
+
+
+def _epa_out(ctx, st) -> EpaOut:
+    """The :class:`EpaOut` of ONE finished search."""
+    ok, tau, dtype = ctx["ok"], ctx["tau"], ctx["w"].dtype
     fs = st["fs"]
-    g_all = gauge(st["N"])
+    g_all = _gauge_fn(ctx)(st["N"])
     d_fs = st["D"][fs] / g_all[fs]
     interior = ok & st["cert"] & (st["D"][fs] > tau)
     # Lower bound when not certified: min ratio over P' (valid if P' holds the origin).
@@ -406,11 +423,40 @@ def epa_search(
         interior=interior,
         certified=st["cert"],
         facet_vertex_ids=fids,
-        centre=c,
+        centre=ctx["c"],
         n_iter=st["it"],
         n_vertices=st["nv"],
         max_facets=st["max_f"],
         max_visible=st["max_vis"],
         max_horizon=st["max_h"],
         degenerate=~ok,
+    )
+
+
+def epa_search_queue(problem, n: int, gauge_vertices=None, *, with_origin: bool = False,
+                     buffers: Buffers = DEFAULT_BUFFERS, slots: int, period: int = 4) -> EpaOut:
+    """:func:`epa_search` for ``n`` problems through :func:`mrjax._queue.work_queue` (same steps and results).
+
+    Args:
+        problem: ``i -> (w (W, 6), member (G, W))`` of problem ``i`` (a traced int32 scalar).
+        n: static problem count.
+        gauge_vertices, with_origin, buffers: as :func:`epa_search` (shared by all problems).
+        slots: static lanes; period: static steps between refills.
+
+    Returns:
+        :class:`EpaOut` with a leading axis of ``n``.
+    """
+
+    def load(i, valid):
+        w, member = problem(i)
+        return _epa_init(w, member, gauge_vertices, with_origin, buffers, active=valid)
+
+    return work_queue(
+        load,
+        lambda cs: (cs[0], _epa_step(cs[0], cs[1], with_origin, buffers)),
+        lambda cs: ~cs[1]["done"],
+        lambda cs: _epa_out(*cs),
+        n,
+        slots=slots,
+        period=period,
     )

@@ -27,7 +27,16 @@ from jaxtyping import Array, Bool, Float, Int
 from mrjax._errors import InputError, NotCertifiedError
 from mrjax._validate import as_float_array, check_finite, is_concrete
 from mrjax.quality._containers import WrenchSet
-from mrjax.quality._epa import DEFAULT_BUFFERS, SAFE_BUFFERS, Buffers, epa_search, facet_plane, gather_vertices
+from mrjax.quality._epa import (
+    DEFAULT_BUFFERS,
+    SAFE_BUFFERS,
+    Buffers,
+    EpaOut,
+    epa_search,
+    epa_search_queue,
+    facet_plane,
+    gather_vertices,
+)
 from mrjax._precision import full_precision
 
 NORMS = ("L1", "Linf", "Linf_sum")
@@ -129,6 +138,11 @@ def epsilon_kernel(
     member = _members(mask, contact_index, n_contacts, norm)
     gv = None if gauge_vertices is None else lax.stop_gradient(gauge_vertices.astype(w.dtype))
     out = epa_search(lax.stop_gradient(w), member, gv, with_origin=norm == "Linf", buffers=buffers)
+    return _from_search(w, out, gv)
+
+
+def _from_search(w, out: EpaOut, gv) -> EpsilonResult:
+    """The differentiable value of ONE problem from its search result (the active facet re-solved from ``w``)."""
     c = lax.stop_gradient(out.centre)
     X = gather_vertices(w, out.facet_vertex_ids)  # (6, 6)
     X_safe = jnp.broadcast_to(c, (6, 6)) + jnp.eye(6, dtype=w.dtype)
@@ -151,8 +165,28 @@ def epsilon_kernel(
     )
 
 
-@functools.partial(jax.jit, static_argnames=("n_contacts", "norm", "buffers", "has_gauge"))
-def _batched(w, mask, cidx, gv, *, n_contacts, norm, buffers, has_gauge):
+@full_precision
+def epsilon_batch(w, mask, contact_index, gauge_vertices=None, *, n_contacts: int, norm: str = "L1",
+                  buffers: Buffers = DEFAULT_BUFFERS, slots: int) -> EpsilonResult:
+    """:func:`epsilon_kernel` for a batch ``w (B, W, 6)``, ``mask (B, W)`` through a work queue of ``slots`` lanes.
+
+    The searches run in :func:`mrjax.quality._epa.epa_search_queue` (lanes are
+    refilled as searches end, instead of a lock-step vmap that waits for the
+    slowest); same steps and values as :func:`epsilon_kernel`, differentiable
+    in the same way.
+    """
+    TRACE_COUNT["epsilon_kernel"] += 1
+    gv = None if gauge_vertices is None else lax.stop_gradient(gauge_vertices.astype(w.dtype))
+    w0 = lax.stop_gradient(w)
+    problem = lambda i: (w0[i], _members(mask[i], contact_index, n_contacts, norm))  # noqa: E731
+    out = epa_search_queue(problem, w.shape[0], gv, with_origin=norm == "Linf", buffers=buffers, slots=slots)
+    return jax.vmap(lambda wi, oi: _from_search(wi, oi, gv))(w, out)
+
+
+@functools.partial(jax.jit, static_argnames=("n_contacts", "norm", "buffers", "has_gauge", "slots"))
+def _batched(w, mask, cidx, gv, *, n_contacts, norm, buffers, has_gauge, slots=0):
+    if slots:
+        return epsilon_batch(w, mask, cidx, gv, n_contacts=n_contacts, norm=norm, buffers=buffers, slots=slots)
     kern = functools.partial(epsilon_kernel, n_contacts=n_contacts, norm=norm, buffers=buffers)
     one = (lambda ab: kern(ab[0], ab[1], cidx, gv)) if has_gauge else (lambda ab: kern(ab[0], ab[1], cidx))
     if jax.default_backend() == "cpu":
@@ -160,6 +194,11 @@ def _batched(w, mask, cidx, gv, *, n_contacts, norm, buffers, has_gauge):
         # at its own iteration count (about 3x faster than vmap, measured). Accelerators use vmap.
         return lax.map(one, (w, mask))
     return jax.vmap(one)((w, mask))
+
+
+def default_eps_slots() -> int:
+    """Work-queue lanes of batched epsilon searches in tables: 32 on a CPU (2.0x the lock-step vmap, measured), 0 (lock-step vmap) elsewhere."""
+    return 32 if jax.default_backend() == "cpu" else 0
 
 
 def _default_chunk() -> int:
@@ -197,7 +236,7 @@ def _warn_uncertified(all_ok):
         )
 
 
-def _run_chunks(w, mask, cidx, gv, *, n_contacts, norm, buffers, chunk):
+def _run_chunks(w, mask, cidx, gv, *, n_contacts, norm, buffers, chunk, slots=0):
     B = w.shape[0]
     outs = []
     for s in range(0, B, chunk):
@@ -212,7 +251,8 @@ def _run_chunks(w, mask, cidx, gv, *, n_contacts, norm, buffers, chunk):
         if n < size:  # pad with empty (all-masked) problems: they stop at once
             wb = jnp.concatenate([wb, jnp.zeros((size - n,) + wb.shape[1:], wb.dtype)])
             mb = jnp.concatenate([mb, jnp.zeros((size - n,) + mb.shape[1:], bool)])
-        r = _batched(wb, mb, cidx, gv, n_contacts=n_contacts, norm=norm, buffers=buffers, has_gauge=gv is not None)
+        r = _batched(wb, mb, cidx, gv, n_contacts=n_contacts, norm=norm, buffers=buffers, has_gauge=gv is not None,
+                     slots=min(int(slots), size))
         outs.append(jax.tree.map(lambda a: a[:n], r))
     return jax.tree.map(lambda *a: jnp.concatenate(a), *outs)
 
@@ -224,6 +264,7 @@ def epsilon_info(
     gauge_vertices=None,
     chunk_size: Optional[int] = None,
     buffers: Optional[Buffers] = None,
+    slots: int = 0,
 ) -> EpsilonResult:
     """Exact epsilon (3.16) with diagnostics, over any batch shape.
 
@@ -242,6 +283,10 @@ def epsilon_info(
             Q-distance |d⁻_Q| (3.17) instead of epsilon.
         chunk_size: problems per vmapped call (default 1024 on CPU, 32768 on GPU).
         buffers: kernel buffers (eager: first pass; default small, then retried).
+        slots: eager only; > 0 runs each chunk's searches through a work queue
+            of ``slots`` lanes (:func:`epsilon_batch`); 0 (default): a
+            sequential map on a CPU (faster there, measured), a lock-step vmap
+            on accelerators.
 
     Returns:
         :class:`EpsilonResult` of batch shape ``ws.batch_shape``.
@@ -274,6 +319,9 @@ def epsilon_info(
         chunk = int(chunk_size or _default_chunk())
         if chunk < 1:
             raise InputError(f"chunk_size: expected a positive int, got {chunk_size!r}")
+        if int(slots) < 0:
+            raise InputError(f"slots: expected an int >= 0, got {slots!r}")
+        kw["slots"] = int(slots)
         passes = ((buffers,) if buffers else FIRST_PASSES) + tuple(RETRY_BUFFERS)
         first = passes[0]
         r = _run_chunks(w, mask, cidx, gv, buffers=first, chunk=chunk, **kw)

@@ -53,6 +53,7 @@ from jax import lax
 from jaxtyping import Array, Bool, Float, Int
 
 from mrjax._precision import full_precision
+from mrjax._queue import work_queue
 
 __all__ = [
     "LP_OPTIMAL",
@@ -617,55 +618,23 @@ def solve_lp_dual_chain_queue(
     Returns:
         :class:`DualChainSolution` with a leading axis of ``n_problems``.
     """
-    N = int(n_problems)
-    S = max(1, min(int(slots), N))
-    c0, A0, B0, m0 = problem(jnp.int32(0))
+    c0, A0, B0, _ = problem(jnp.int32(0))
     st = _ChainStatic(*_chain_shape(c0, A0, B0, max_iter), degenerate_switch, stop_on_infeasible, dynamic_order)
-    active = jnp.ones((N,), bool) if active is None else jnp.asarray(active, bool)
-    order = jnp.nonzero(active, size=N, fill_value=N)[0].astype(jnp.int32)  # active problems first
-    n_act = jnp.sum(active, dtype=jnp.int32)
 
-    def load(i):
-        c, A, B, cm = problem(jnp.minimum(i, N - 1))
-        return _chain_init(c, A, B, cm, st, active=i < N)
+    def load(i, valid):
+        c, A, B, cm = problem(i)
+        return _chain_init(c, A, B, cm, st, active=valid)
 
-    def guarded_step(consts, s):
-        new = _chain_step(consts, s, st)
-        return jax.tree_util.tree_map(lambda a, b: jnp.where(s.k < st.R, a, b), new, s)
-
-    lane = jnp.where(jnp.arange(S) < n_act, order[:S], N)
-    consts, state = jax.vmap(load)(lane)
-    res0 = _chain_result(jax.tree_util.tree_map(lambda x: x[0], state))
-    out = jax.tree_util.tree_map(lambda x: jnp.broadcast_to(x, (N,) + x.shape), res0)
-    out = DualChainSolution(
-        objective=jnp.zeros_like(out.objective), basis=out.basis, status=jnp.full_like(out.status, -1),
-        iterations=jnp.zeros_like(out.iterations),
-    )  # fmt: skip
-
-    def cond(carry):
-        return jnp.any(carry[2] < N)
-
-    def body(carry):
-        consts, state, lane, ptr, out = carry
-        state = lax.fori_loop(0, period, lambda _, s: jax.vmap(guarded_step)(consts, s), state)
-        fin = (state.k >= st.R) & (lane < N)
-        res = jax.vmap(_chain_result)(state)
-        idx = jnp.where(fin, lane, N)
-        out = jax.tree_util.tree_map(lambda o, r: o.at[idx].set(r, mode="drop"), out, res)
-        nxt = ptr + jnp.cumsum(fin, dtype=jnp.int32) - 1
-        new_lane = jnp.where(fin, jnp.where(nxt < n_act, order[jnp.minimum(nxt, N - 1)], N), lane)
-
-        def refill(cs):
-            consts, state = cs
-            c_new, s_new = jax.vmap(load)(new_lane)
-            pick = lambda a, b: jnp.where(fin.reshape((S,) + (1,) * (a.ndim - 1)), a, b)  # noqa: E731
-            return jax.tree_util.tree_map(pick, c_new, consts), jax.tree_util.tree_map(pick, s_new, state)
-
-        consts, state = lax.cond(jnp.any(fin), refill, lambda cs: cs, (consts, state))
-        return consts, state, new_lane, ptr + jnp.sum(fin, dtype=jnp.int32), out
-
-    carry = lax.while_loop(cond, body, (consts, state, lane, jnp.minimum(n_act, S), out))
-    return carry[4]
+    return work_queue(
+        load,
+        lambda cs: (cs[0], _chain_step(cs[0], cs[1], st)),
+        lambda cs: cs[1].k < st.R,
+        lambda cs: _chain_result(cs[1]),
+        n_problems,
+        slots=slots,
+        period=period,
+        active=active,
+    )
 
 
 @full_precision

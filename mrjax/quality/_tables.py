@@ -238,7 +238,7 @@ def _kernel(kind: str, norm: str, n_contacts: int, buffers, signed: bool):
     k = _KERNELS.get(key)
     if k is not None:
         return k
-    from mrjax.quality._epsilon import epsilon_kernel
+    from mrjax.quality._epsilon import default_eps_slots, epsilon_batch, epsilon_kernel
     from mrjax.quality._qdistance import _q_block, default_slots
 
     if kind == "q" and signed:
@@ -250,6 +250,14 @@ def _kernel(kind: str, norm: str, n_contacts: int, buffers, signed: bool):
 
         k.batched = True
 
+    elif default_eps_slots():
+
+        def k(w, mask, cidx, U):
+            # the whole chunk at once: the searches run through the work queue (epsilon_batch)
+            r = epsilon_batch(w, mask, cidx, U, n_contacts=n_contacts, norm=norm, buffers=buffers, slots=default_eps_slots())
+            return {"value": r.value, "force_closure": r.force_closure, "certified": r.certified}
+
+        k.batched = True
     else:
 
         def k(w, mask, cidx, U):
