@@ -32,6 +32,33 @@ def _qhull_eps(w):
         return 0.0
 
 
+def _pair_schedules(rng, G, chunk):
+    """C-epsilon pair table, the epsilon searches through the work queue (default on a CPU) vs a lock-step vmap."""
+    import jax
+
+    from mrjax import quality as mq
+
+    old = jax.config.jax_enable_x64
+    jax.config.update("jax_enable_x64", True)  # benchmark script only
+    try:
+        wss = [mq.primitive_wrenches(mq.ContactSet.create(*_grasps(rng, G))) for _ in range(2)]
+        out, vals = [], {}
+        for label, sl in (("work queue, 32 lanes (CPU default)", 32), ("lock-step vmap (previous)", 0)):
+            def f(sl=sl):
+                return jax.block_until_ready(mq.pair_table(wss[0], wss[1], chunk_size=chunk, shard=False, slots=sl).value)
+
+            vals[sl] = np.asarray(f())
+            t = timeit(f, repeat=2, warmup=0)
+            out.append(dict(what=f"exact C-epsilon pair table (pair_table), {label}", size=f"{G}^2 = {G * G} pairs x 48 wrenches",
+                            dtype="float64", figure=t["best"], unit="s"))
+        out[0]["baseline"] = out[1]["figure"]
+        out[0]["ratio"] = out[1]["figure"] / out[0]["figure"]
+        out[0]["max_abs_diff"] = float(np.max(np.abs(vals[32] - vals[0])))
+        return out
+    finally:
+        jax.config.update("jax_enable_x64", old)
+
+
 def run(quick: bool) -> dict:
     import jax
     import jax.numpy as jnp
@@ -44,6 +71,12 @@ def run(quick: bool) -> dict:
     chunk = 131072 if on_gpu else 2048
     rows = []
     rng = np.random.default_rng(0)
+    if not on_gpu:
+        # a CPU cannot do the 10^6-triple tables in minutes: there, the pair-table schedule comparison alone
+        rows += _pair_schedules(rng, 12 if quick else 45, chunk)
+        return {"title": "Three robots: exact cooperative tables and all approaches", "rows": rows,
+                "notes": ("CPU: pair tables only (random 3-contact grasps, 8 edges, mu 0.4-1.0, float64, best of 2 "
+                          "after a compiling call); the 10^6-triple rows are measured on a GPU.")}
     for dtype in ("float32", "float64"):
         old = jax.config.jax_enable_x64
         jax.config.update("jax_enable_x64", dtype == "float64")  # benchmark script only

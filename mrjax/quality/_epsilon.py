@@ -197,7 +197,7 @@ def _batched(w, mask, cidx, gv, *, n_contacts, norm, buffers, has_gauge, slots=0
 
 
 def default_eps_slots() -> int:
-    """Work-queue lanes of batched epsilon searches in tables: 32 on a CPU (2.0x the lock-step vmap, measured), 0 (lock-step vmap) elsewhere."""
+    """Work-queue lanes of batched epsilon searches in tables: 32 on a CPU (1.7x the lock-step vmap, `python -m benchmarks tables`), 0 (lock-step vmap) elsewhere."""
     return 32 if jax.default_backend() == "cpu" else 0
 
 

@@ -232,14 +232,19 @@ def _metric_spec(metric, dtype):
 _KERNELS: dict = {}
 
 
-def _kernel(kind: str, norm: str, n_contacts: int, buffers, signed: bool):
-    """A stable (cached) single-problem kernel ``(w, mask, cidx, U) -> dict``."""
-    key = (kind, norm, n_contacts, buffers, signed)
+def _kernel(kind: str, norm: str, n_contacts: int, buffers, signed: bool, slots=None):
+    """A stable (cached) kernel ``(w, mask, cidx, U) -> dict``: single-problem, or batched (``k.batched``) with a work queue.
+
+    ``slots``: epsilon's work-queue lanes (None: :func:`default_eps_slots`; 0: the single-problem kernel, vmapped).
+    """
+    from mrjax.quality._epsilon import default_eps_slots, epsilon_batch, epsilon_kernel
+    from mrjax.quality._qdistance import _q_block, default_slots
+
+    eps_slots = default_eps_slots() if slots is None else int(slots)
+    key = (kind, norm, n_contacts, buffers, signed, eps_slots)
     k = _KERNELS.get(key)
     if k is not None:
         return k
-    from mrjax.quality._epsilon import default_eps_slots, epsilon_batch, epsilon_kernel
-    from mrjax.quality._qdistance import _q_block, default_slots
 
     if kind == "q" and signed:
 
@@ -250,11 +255,11 @@ def _kernel(kind: str, norm: str, n_contacts: int, buffers, signed: bool):
 
         k.batched = True
 
-    elif default_eps_slots():
+    elif eps_slots:
 
         def k(w, mask, cidx, U):
             # the whole chunk at once: the searches run through the work queue (epsilon_batch)
-            r = epsilon_batch(w, mask, cidx, U, n_contacts=n_contacts, norm=norm, buffers=buffers, slots=default_eps_slots())
+            r = epsilon_batch(w, mask, cidx, U, n_contacts=n_contacts, norm=norm, buffers=buffers, slots=eps_slots)
             return {"value": r.value, "force_closure": r.force_closure, "certified": r.certified}
 
         k.batched = True
@@ -268,7 +273,7 @@ def _kernel(kind: str, norm: str, n_contacts: int, buffers, signed: bool):
     return k
 
 
-def _recompute_uncertified(out, ws_list, kind, norm, U, lam, signed, retries, chunk_size):
+def _recompute_uncertified(out, ws_list, kind, norm, U, lam, signed, retries, chunk_size, slots=None):
     """Recompute the cells a fixed-buffer kernel could not certify, with each of ``retries`` (buffers) in turn.
 
     Reuses the cached chunk evaluator of :func:`_chunk_fn` on the listed cells
@@ -281,7 +286,7 @@ def _recompute_uncertified(out, ws_list, kind, norm, U, lam, signed, retries, ch
     for buf in retries:
         if bad.size == 0:
             break
-        fn = _chunk_fn(_kernel(kind, norm, n_contacts, buf, False), len(ws_list))
+        fn = _chunk_fn(_kernel(kind, norm, n_contacts, buf, False, slots), len(ws_list))
         cert_all = np.zeros(len(bad), bool)
         for s in range(0, len(bad), chunk_size):
             part = bad[s : s + chunk_size]
@@ -314,6 +319,7 @@ def tuple_table(
     chunk_size: int = 16384,
     buffers=None,
     shard: bool = True,
+    slots=None,
 ) -> QualityTable:
     """Cooperative quality of every N-tuple of the robots' grasps (3.21)-(3.23).
 
@@ -343,6 +349,9 @@ def tuple_table(
             of :func:`mrjax.quality.epsilon_info` (small buffers with an
             iteration cap, then larger ones, only on the cells left uncertified).
         shard: shard each chunk over all devices present.
+        slots: epsilon metrics: work-queue lanes per chunk (default 32 on a
+            CPU, where it is 1.7x faster than the lock-step vmap, measured by
+            ``python -m benchmarks tables``; 0, the lock-step vmap, elsewhere).
 
     Returns:
         ``QualityTable`` of shape ``(G_1, ..., G_N)``.
@@ -359,6 +368,8 @@ def tuple_table(
 
     ws_list = _as_list(wrench_sets)
     _check_torque_scale(torque_scale)
+    if slots is not None and (not isinstance(slots, (int, np.integer)) or isinstance(slots, bool) or slots < 0):
+        raise InputError(f"slots: expected None or an int >= 0 (0: lock-step vmap), got {slots!r}")
     dtype = ws_list[0].w.dtype
     kind, norm, U, label = _metric_spec(metric, dtype)
     if buffers:
@@ -366,10 +377,10 @@ def tuple_table(
     else:
         buffers, retries = FIRST_PASSES[0], FIRST_PASSES[1:] + tuple(RETRY_BUFFERS)
     n_contacts = sum(int(ws.n_contacts) for ws in ws_list)
-    kern = _kernel(kind, norm, n_contacts, buffers, signed)
+    kern = _kernel(kind, norm, n_contacts, buffers, signed, slots)
     out = combination_apply(kern, ws_list, U, torque_scale=torque_scale, chunk_size=chunk_size, shard=shard)
     out = {k: np.array(v) for k, v in out.items()}
-    out = _recompute_uncertified(out, ws_list, kind, norm, U, _lam_args(torque_scale, dtype), signed, retries, chunk_size)
+    out = _recompute_uncertified(out, ws_list, kind, norm, U, _lam_args(torque_scale, dtype), signed, retries, chunk_size, slots)
     if not out["certified"].all():
         import warnings
 
