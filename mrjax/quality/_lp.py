@@ -228,6 +228,11 @@ def _simplex(T, basis, col_mask, n, tol, max_iter, degenerate_switch, active=Tru
     return T, basis, status, it
 
 
+def _default_max_iter(m: int, n: int) -> int:
+    """Default pivot cap of both solvers (per LP)."""
+    return max(64, 6 * (m + n))
+
+
 def _standard_form(c, A, b, col_mask, max_iter):
     """Common float dtype, cast inputs, default pivot cap and mask, masked columns zeroed (both solvers)."""
     dtype = jnp.result_type(c.dtype, A.dtype, b.dtype)
@@ -236,7 +241,7 @@ def _standard_form(c, A, b, col_mask, max_iter):
     c, A, b = c.astype(dtype), A.astype(dtype), b.astype(dtype)
     m, n = A.shape
     if max_iter is None:
-        max_iter = max(64, 6 * (m + n))
+        max_iter = _default_max_iter(m, n)
     if col_mask is None:
         col_mask = jnp.ones((n,), dtype=bool)
     A = jnp.where(col_mask[None, :], A, 0.0)
@@ -449,7 +454,7 @@ class _ChainStatic(NamedTuple):
 
 def _chain_shape(c, A, B, max_iter):
     m, n = A.shape
-    return m, n, B.shape[1], (max(64, 6 * (m + n)) if max_iter is None else max_iter)
+    return m, n, B.shape[1], (_default_max_iter(m, n) if max_iter is None else max_iter)
 
 
 @jdc.pytree_dataclass

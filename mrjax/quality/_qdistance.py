@@ -161,15 +161,16 @@ def _chain_solve(a, mask, U, max_iter) -> _Solved:
     not interior); then the d+ LP where the origin is not interior; then
     :func:`_chain_finish`.
     """
-    _, a, U, (c_g, A_g, m_g), (c_p, A_p, b_p, m_p) = _both_lps(a, mask, U)
-    sol_g = solve_lp_dual_chain(c_g, A_g, U.T, m_g, max_iter=max_iter, stop_on_infeasible=True)
+    gauge, dplus = _chain_data(a, mask, U)
+    sol_g = solve_lp_dual_chain(*gauge, max_iter=max_iter, stop_on_infeasible=True)
     fc = jnp.all(sol_g.status == LP_OPTIMAL)
-    sol_p = solve_lp_dual_chain(c_p, A_p, b_p[:, None], m_p, max_iter=max_iter, active=~fc)
+    sol_p = solve_lp_dual_chain(*dplus, max_iter=max_iter, active=~fc)
     return _chain_finish(a, mask, U, sol_g, sol_p)
 
 
 def _chain_data(a, mask, U):
-    """The gauge chain's ``(c, A, B, col_mask)`` and the d+ LP's, of ONE set (for the work queue)."""
+    """The gauge chain's ``(c, A, B, col_mask)`` and the d+ LP's, of ONE set (both solve paths; unused parts are
+    removed by the compiler)."""
     _, a, U, (c_g, A_g, m_g), (c_p, A_p, b_p, m_p) = _both_lps(a, mask, U)
     return (c_g, A_g, U.T, m_g), (c_p, A_p, b_p[:, None], m_p)
 
