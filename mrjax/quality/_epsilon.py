@@ -168,7 +168,7 @@ def _from_search(w, out: EpaOut, gv) -> EpsilonResult:
 @full_precision
 def epsilon_batch(w, mask, contact_index, gauge_vertices=None, *, n_contacts: int, norm: str = "L1",
                   buffers: Buffers = DEFAULT_BUFFERS, slots: int) -> EpsilonResult:
-    """:func:`epsilon_kernel` for a batch ``w (B, W, 6)``, ``mask (B, W)`` through a work queue of ``slots`` lanes.
+    """Exact epsilon (3.16; C-epsilon (3.22)) of a batch ``w (B, W, 6)``, ``mask (B, W)`` through a work queue of ``slots`` lanes.
 
     The searches run in :func:`mrjax.quality._epa.epa_search_queue` (lanes are
     refilled as searches end, instead of a lock-step vmap that waits for the

@@ -176,7 +176,7 @@ def _chain_data(a, mask, U):
 
 
 def _chain_finish(a, mask, U, sol_g, sol_p) -> _Solved:
-    """Bases and flags from the gauge chain's and the d+ LP's solutions (ONE set).
+    """Bases and flags of the Q-distance (3.17) from the gauge chain's and the d+ LP's solutions (ONE set).
 
     Every optimal basis is verified from the original data (primal and dual
     feasibility, :func:`verify_basis`); ``needs_fallback`` marks a set whose
