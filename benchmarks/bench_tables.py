@@ -33,7 +33,7 @@ def _qhull_eps(w):
 
 
 def _pair_schedules(rng, G, chunk):
-    """C-epsilon pair table, the epsilon searches through the work queue (default on a CPU) vs a lock-step vmap."""
+    """C-epsilon pair table on a CPU: the searches one after the other (default) vs a 32-lane work queue vs a lock-step vmap."""
     import jax
 
     from mrjax import quality as mq
@@ -43,7 +43,8 @@ def _pair_schedules(rng, G, chunk):
     try:
         wss = [mq.primitive_wrenches(mq.ContactSet.create(*_grasps(rng, G))) for _ in range(2)]
         out, vals = [], {}
-        for label, sl in (("work queue, 32 lanes (CPU default)", 32), ("lock-step vmap (previous)", 0)):
+        for label, sl in (("one search after the other (CPU default)", None), ("work queue, 32 lanes (previous)", 32),
+                          ("lock-step vmap", 0)):
             def f(sl=sl):
                 return jax.block_until_ready(mq.pair_table(wss[0], wss[1], chunk_size=chunk, shard=False, slots=sl).value)
 
@@ -51,9 +52,10 @@ def _pair_schedules(rng, G, chunk):
             t = timeit(f, repeat=2, warmup=0)
             out.append(dict(what=f"exact C-epsilon pair table (pair_table), {label}", size=f"{G}^2 = {G * G} pairs x 48 wrenches",
                             dtype="float64", figure=t["best"], unit="s"))
-        out[0]["baseline"] = out[1]["figure"]
-        out[0]["ratio"] = out[1]["figure"] / out[0]["figure"]
-        out[0]["max_abs_diff"] = float(np.max(np.abs(vals[32] - vals[0])))
+        for i in (0, 1):
+            out[i]["baseline"] = out[i + 1]["figure"]
+            out[i]["ratio"] = out[i + 1]["figure"] / out[i]["figure"]
+        out[0]["max_abs_diff"] = float(max(np.max(np.abs(vals[None] - vals[k])) for k in (32, 0)))
         return out
     finally:
         jax.config.update("jax_enable_x64", old)

@@ -27,3 +27,17 @@ def full_precision(fn):
             return fn(*args, **kwargs)
 
     return wrapped
+
+
+def float64_scope():
+    """A scoped (thread-local) context in which float64 arrays exist even when ``jax_enable_x64`` is off.
+
+    The eager quality APIs recompute, in float64, the few float32 problems whose
+    search lost precision (see :mod:`mrjax.quality._epa`); the global
+    configuration is left as it is.
+    """
+    if hasattr(jax, "enable_x64"):
+        return jax.enable_x64(True)
+    from jax.experimental import enable_x64  # older JAX
+
+    return enable_x64()

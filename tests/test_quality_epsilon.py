@@ -179,6 +179,54 @@ def test_float32_agrees_loosely():
     assert np.array_equal((v > 0)[clear], (ref > 0)[clear])
 
 
+def test_float32_lost_precision_is_never_certified():
+    """Four float32 pair sets of the benchmark table on which a float32 search meets a nearly flat facet.
+
+    Before the precision checks of mrjax.quality._epa the search certified two of them
+    with values 0.016 and 0.13 below qhull's. Now: at every batch width and schedule a
+    certified float32 value agrees with qhull (float64) to 1e-4, a search that lost
+    precision says so (certified False), and the eager API recomputes those in float64
+    and returns exact, certified float32 values.
+    """
+    from pathlib import Path
+
+    from mrjax.quality._epa import Buffers
+    from mrjax.quality._epsilon import _batched
+
+    d = np.load(Path(__file__).parent / "data" / "float32_flat_facets.npz")
+    w, mask, cidx, nc = d["w"], d["mask"], d["contact_index"], int(d["n_contacts"])
+    assert w.dtype == np.float32 and w.shape == (4, 48, 6)
+    ref = np.array([qhull_epsilon(x[m].astype(np.float64))[0] for x, m in zip(w, mask)])
+    assert np.all(ref > 0.1)  # all four are clearly force closure
+    kw = dict(n_contacts=nc, norm="L1", buffers=Buffers(), has_gauge=False)
+    n_lost = 0
+    for reps, slots in ((1, 0), (16, 8)):  # the rounding of the search depends on the batch width and schedule
+        wb, mb = jnp.asarray(np.tile(w, (reps, 1, 1))), jnp.asarray(np.tile(mask, (reps, 1)))
+        r = _batched(wb, mb, jnp.asarray(cidx), None, slots=slots, **kw)
+        v, cert, lost = (np.asarray(a) for a in (r.value, r.certified, r.lost_precision))
+        ok = np.abs(v.astype(np.float64) - np.tile(ref, reps)) <= 1e-4
+        assert np.all(ok | ~cert), (reps, slots, v[cert & ~ok], np.tile(ref, reps)[cert & ~ok])
+        assert not np.any(lost & cert)
+        n_lost += int(lost.sum())
+    assert n_lost > 0  # the data still exercises the check
+    ws = mq.WrenchSet(w=jnp.asarray(w), mask=jnp.asarray(mask), contact_index=jnp.asarray(cidx),
+                      torque_scale=jnp.ones(4, jnp.float32), n_contacts=nc)
+    info = mq.epsilon_info(ws, buffers=Buffers(), chunk_size=4)  # one pass: the compiled search above
+    assert info.value.dtype == jnp.float32
+    assert bool(np.all(info.certified)) and not bool(np.any(info.lost_precision))
+    np.testing.assert_allclose(np.asarray(info.value, np.float64), ref, atol=1e-6, rtol=0)
+    # the table path (work queue, retries, float64 fallback): the sets are pairs of 24-wrench grasps,
+    # so the diagonal of the pair table of their halves holds them (torque scales 1: unchanged)
+    half, nh = w.shape[1] // 2, nc // 2
+    assert np.all(cidx[:half] < nh) and np.all(cidx[half:] >= nh)
+    ws_a, ws_b = (mq.WrenchSet(w=jnp.asarray(w[:, sl]), mask=jnp.asarray(mask[:, sl]), contact_index=jnp.asarray(ci),
+                               torque_scale=jnp.ones(4, jnp.float32), n_contacts=nh)
+                  for sl, ci in ((slice(0, half), cidx[:half]), (slice(half, None), cidx[half:] - nh)))
+    t = mq.pair_table(ws_a, ws_b, buffers=Buffers())
+    assert t.value.dtype == jnp.float32 and bool(np.all(t.certified))
+    np.testing.assert_allclose(np.diag(np.asarray(t.value, np.float64)), ref, atol=1e-4, rtol=0)
+
+
 def test_degenerate_inputs_zero_not_nan_and_finite_gradients():
     """mu = 0 antipodal pair, one contact, all masked, coincident contacts at the centre: 0, not FC, finite grads."""
     P = np.zeros((4, 4, 3))

@@ -37,6 +37,14 @@ Algorithm (expanding polytope with certification):
   sorted, and kept when unequal to both neighbours.
 * Any buffer overflow stops with ``certified=False`` (the caller recomputes
   with larger buffers); it is never reported as exact.
+* Loss of precision stops with ``certified=False`` and ``lost_precision``
+  (the caller recomputes in float64): the nearest ratio of ``P'`` must never
+  decrease (``P'`` only grows), and a support point already among the
+  vertices must lie on the facet. Both fail when a new facet through a
+  horizon ridge and a point barely beyond it is so flat that its plane is
+  wrong by more than ``tau`` -- seen in float32 (2 of 4,096 benchmark sets,
+  which the old duplicate-vertex stop certified with values 0.016 and 0.13
+  too low), never in float64 so far.
 
 Every step adds a new vertex of ``P``, so the loop terminates after at most
 ``vmax - 7`` additions.
@@ -105,6 +113,7 @@ class EpaOut(NamedTuple):
     max_visible: jax.Array  # () int
     max_horizon: jax.Array  # () int
     degenerate: jax.Array  # () bool: the point set is not 6-dimensional
+    lost_precision: jax.Array  # () bool: stopped uncertified because the working precision was exceeded
 
 
 def facet_plane(X: jax.Array, c: jax.Array):
@@ -334,7 +343,8 @@ def _epa_init(w, member, gauge_vertices, with_origin, buffers, active=True):
         ctx["gv"] = gauge_vertices.astype(dtype)
     st0 = dict(
         V=V, Vid=Vid, nv=jnp.asarray(DIM + 1, jnp.int32), F=F, N=N, D=D, act=act,
-        done=~ok, cert=~ok, fs=jnp.asarray(0, jnp.int32), it=jnp.asarray(0, jnp.int32),
+        done=~ok, cert=~ok, lost=jnp.asarray(False), best=jnp.asarray(-jnp.inf, dtype),
+        fs=jnp.asarray(0, jnp.int32), it=jnp.asarray(0, jnp.int32),
         max_f=jnp.asarray(DIM + 1, jnp.int32), max_vis=jnp.asarray(0, jnp.int32), max_h=jnp.asarray(0, jnp.int32),
     )  # fmt: skip
     return ctx, st0
@@ -351,10 +361,18 @@ def _epa_step(ctx, st, with_origin, buffers):
     ratio = jnp.where(act, D / gauge(N), jnp.inf)
     fs = jnp.argmin(ratio)
     nf, df = N[fs], D[fs]
+    r_fs = ratio[fs]
     p, pid = group_support(w, member, nf, with_origin)
     h = nf @ p
     dup = jnp.any(jnp.all(Vid == pid[None, :].astype(jnp.int32), axis=-1) & (vrange < nv))
-    stop_cert = (h <= df + tau) | dup
+    on_hull = h <= df + tau
+    # Once P' holds the origin (a positive nearest ratio) it keeps it and only grows, so its nearest
+    # ratio never decreases in exact arithmetic: a drop beyond the tolerance means a facet plane lost
+    # precision (a nearly flat new facet, in float32 mostly); a support point that is already a vertex
+    # yet lies beyond the facet means the same.
+    drop = (st["best"] > 0) & (r_fs < st["best"] - tau / jnp.maximum(gauge(nf), tau))
+    lost = drop | (dup & ~on_hull)
+    stop_cert = on_hull & ~lost
 
     vis = act & (N @ p > D + tau)
     nvis = jnp.sum(vis, dtype=jnp.int32)
@@ -381,24 +399,25 @@ def _epa_step(ctx, st, with_origin, buffers):
     overflow = (nv >= vmax) | (nvis > vismax) | (nh > hmax) | (nh > nfree)
     if iter_cap:
         overflow = overflow | (st["it"] + 1 >= iter_cap)
-    stop = stop_cert | overflow
+    stop = stop_cert | overflow | lost
     upd = ~stop
 
-    act2 = (act & ~vis).at[slots].set(True, mode="drop")
-    F2 = F.at[slots].set(newF, mode="drop")
-    N2 = N.at[slots].set(newN, mode="drop")
-    D2 = D.at[slots].set(newD, mode="drop")
-    sel = lambda a, b: jnp.where(upd, a, b)  # noqa: E731
+    # Scatter the new facets only when the step updates (slots out of range are dropped) instead of
+    # selecting between whole old and new arrays: a step then writes O(hmax) rows, not O(fmax).
+    slots = jnp.where(upd, slots, fmax)
+    act2 = (act & ~(vis & upd)).at[slots].set(True, mode="drop")
     return dict(
-        V=sel(V2, V),
-        Vid=sel(Vid.at[nv_c].set(pid.astype(jnp.int32)), Vid),
+        V=V.at[jnp.where(upd, nv_c, vmax)].set(p, mode="drop"),
+        Vid=Vid.at[jnp.where(upd, nv_c, vmax)].set(pid.astype(jnp.int32), mode="drop"),
         nv=nv + upd.astype(nv.dtype),
-        F=sel(F2, F),
-        N=sel(N2, N),
-        D=sel(D2, D),
-        act=sel(act2, act),
+        F=F.at[slots].set(newF, mode="drop"),
+        N=N.at[slots].set(newN, mode="drop"),
+        D=D.at[slots].set(newD, mode="drop"),
+        act=act2,
         done=stop,
         cert=stop_cert,
+        lost=lost,
+        best=jnp.maximum(st["best"], r_fs),
         fs=fs.astype(jnp.int32),
         it=st["it"] + 1,
         max_f=jnp.maximum(st["max_f"], jnp.sum(act2, dtype=jnp.int32) * upd.astype(jnp.int32)),
@@ -430,6 +449,7 @@ def _epa_out(ctx, st) -> EpaOut:
         max_visible=st["max_vis"],
         max_horizon=st["max_h"],
         degenerate=~ok,
+        lost_precision=st["lost"],
     )
 
 

@@ -37,7 +37,7 @@ from mrjax.quality._epa import (
     facet_plane,
     gather_vertices,
 )
-from mrjax._precision import full_precision
+from mrjax._precision import float64_scope, full_precision
 
 NORMS = ("L1", "Linf", "Linf_sum")
 #: The eager API's first passes, each later one only on the problems the earlier left uncertified
@@ -73,6 +73,9 @@ class EpsilonResult:
         facet_wrench_ids: ``(..., 6, G)`` wrench indices spanning the active
             facet (G = 1 for L1; one per contact for L-infinity, -1 for a
             contact without wrenches).
+        lost_precision: the search stopped uncertified because a facet plane
+            lost precision (float32, rarely; the eager API recomputes those in
+            float64, so it is all False there).
     """
 
     value: Float[Array, "*batch"]
@@ -84,6 +87,7 @@ class EpsilonResult:
     max_visible: Int[Array, "*batch"]
     max_horizon: Int[Array, "*batch"]
     facet_wrench_ids: Int[Array, "*batch 6 G"]
+    lost_precision: Bool[Array, "*batch"]
 
 
 def _members(mask, contact_index, n_contacts: int, norm: str):
@@ -162,6 +166,7 @@ def _from_search(w, out: EpaOut, gv) -> EpsilonResult:
         max_visible=out.max_visible,
         max_horizon=out.max_horizon,
         facet_wrench_ids=out.facet_vertex_ids,
+        lost_precision=out.lost_precision,
     )
 
 
@@ -197,8 +202,13 @@ def _batched(w, mask, cidx, gv, *, n_contacts, norm, buffers, has_gauge, slots=0
 
 
 def default_eps_slots() -> int:
-    """Work-queue lanes of batched epsilon searches in tables: 32 on a CPU (1.7x the lock-step vmap, `python -m benchmarks tables`), 0 (lock-step vmap) elsewhere."""
-    return 32 if jax.default_backend() == "cpu" else 0
+    """How tables run a chunk's epsilon searches: -1 (one after the other, ``lax.map``) on a CPU, 0 (lock-step vmap) elsewhere.
+
+    On a CPU the search is compute-bound and a sequential map lets each problem
+    stop at its own step count (``python -m benchmarks tables`` compares it with
+    the 32-lane work queue and the lock-step vmap).
+    """
+    return -1 if jax.default_backend() == "cpu" else 0
 
 
 def _default_chunk() -> int:
@@ -229,8 +239,8 @@ def _check(ws, norm, gauge_vertices):
 def _warn_uncertified(all_ok):
     if not bool(all_ok):
         warnings.warn(
-            "mrjax.quality.epsilon: some problems overflowed the kernel buffers under jit; their values are "
-            "lower bounds flagged certified=False (call epsilon_info eagerly to recompute them)",
+            "mrjax.quality.epsilon: some problems overflowed the kernel buffers or lost precision under jit; their "
+            "values are not exact and flagged certified=False (call epsilon_info eagerly to recompute them)",
             RuntimeWarning,
             stacklevel=2,
         )
@@ -257,6 +267,30 @@ def _run_chunks(w, mask, cidx, gv, *, n_contacts, norm, buffers, chunk, slots=0)
     return jax.tree.map(lambda *a: jnp.concatenate(a), *outs)
 
 
+def _float64_retry(r, bad, w, mask, cidx, gv, *, passes, chunk, **kw):
+    """Recompute problems ``bad`` (flat indices) of a lower-precision batch in float64 and write them into ``r``.
+
+    A float32 search can lose precision on a nearly flat facet (it then stops
+    uncertified, see :mod:`mrjax.quality._epa`); the float64 search of the same
+    wrenches (exact conversions) gives the certified value, rounded back to the
+    input dtype. Runs in a scoped float64 context; global config is untouched.
+    """
+    dtype = w.dtype
+    wb, mb = np.asarray(w)[bad].astype(np.float64), np.asarray(mask)[bad]
+    with float64_scope():
+        g64 = None if gv is None else jnp.asarray(np.asarray(gv), jnp.float64)
+        rr = _run_chunks(jnp.asarray(wb), jnp.asarray(mb), cidx, g64, buffers=passes[0], chunk=chunk, **kw)
+        for buf in passes[1:]:
+            left = np.flatnonzero(~np.asarray(rr.certified))
+            if left.size == 0:
+                break
+            r2 = _run_chunks(jnp.asarray(wb[left]), jnp.asarray(mb[left]), cidx, g64, buffers=buf, chunk=chunk, **kw)
+            rr = jax.tree.map(lambda a, b: a.at[left].set(b), rr, r2)
+        rr = jax.tree.map(lambda a: np.asarray(a), rr)
+    rr = jax.tree.map(lambda a: a.astype(dtype) if np.issubdtype(a.dtype, np.floating) else a, rr)
+    return jax.tree.map(lambda a, b: a.at[bad].set(jnp.asarray(b)), r, rr)
+
+
 def epsilon_info(
     ws: WrenchSet,
     *,
@@ -271,7 +305,9 @@ def epsilon_info(
     Eagerly, problems are solved in chunks of ``chunk_size`` with small
     buffers and an iteration cap first (:data:`FIRST_PASSES`); any problem
     left uncertified is recomputed with larger buffers (:data:`RETRY_BUFFERS`), and :class:`NotCertifiedError` is raised if even the largest
-    fail. Under ``jit``/``grad`` (traced inputs) one vmapped pass with
+    fail; float32 problems whose search lost precision (rare, see
+    :mod:`mrjax.quality._epa`) are recomputed in float64 (a scoped context)
+    and rounded back. Under ``jit``/``grad`` (traced inputs) one vmapped pass with
     ``buffers`` (default :data:`SAFE_BUFFERS`, twice the measured maxima) runs; uncertified entries keep
     ``certified=False`` with a lower bound and a ``RuntimeWarning`` is issued.
 
@@ -326,7 +362,8 @@ def epsilon_info(
         first = passes[0]
         r = _run_chunks(w, mask, cidx, gv, buffers=first, chunk=chunk, **kw)
         for buf in passes[1:]:
-            bad = np.flatnonzero(~np.asarray(r.certified))
+            # larger buffers for the searches that overflowed; those that lost precision go to float64 below
+            bad = np.flatnonzero(~np.asarray(r.certified) & ~np.asarray(r.lost_precision))
             if bad.size == 0:
                 break
             if buffers and not first.iter_cap and buf.fmax <= first.fmax and buf.hmax <= first.hmax:
@@ -334,10 +371,14 @@ def epsilon_info(
             rr = _run_chunks(w[bad], mask[bad], cidx, gv, buffers=buf, chunk=chunk, **kw)
             r = jax.tree.map(lambda a, b: a.at[bad].set(b), r, rr)
         bad = np.flatnonzero(~np.asarray(r.certified))
+        if bad.size and w.dtype.itemsize < 8:
+            r = _float64_retry(r, bad, w, mask, cidx, gv, passes=tuple(RETRY_BUFFERS), chunk=chunk, **kw)
+            bad = np.flatnonzero(~np.asarray(r.certified))
         if bad.size:
+            why = "lost precision" if bool(np.any(np.asarray(r.lost_precision)[bad])) else "overflowed"
             raise NotCertifiedError(
-                f"epsilon: {bad.size} wrench set(s) (flat indices {bad[:8].tolist()}...) overflowed the largest "
-                f"buffers {RETRY_BUFFERS[-1]}; no exact value could be certified"
+                f"epsilon: {bad.size} wrench set(s) (flat indices {bad[:8].tolist()}...) could not be certified "
+                f"(the search {why}; largest buffers {RETRY_BUFFERS[-1]})"
             )
     return jax.tree.map(lambda a: a.reshape(bshape + a.shape[1:]), r)
 

@@ -26,8 +26,10 @@ from typing import Callable, Sequence
 import jax
 import jax.numpy as jnp
 import numpy as np
+from jax import lax
 
 from mrjax._errors import InputError
+from mrjax._precision import float64_scope
 from mrjax.quality._containers import WrenchSet
 from mrjax.quality._table import QualityTable
 
@@ -235,7 +237,8 @@ _KERNELS: dict = {}
 def _kernel(kind: str, norm: str, n_contacts: int, buffers, signed: bool, slots=None):
     """A stable (cached) kernel ``(w, mask, cidx, U) -> dict``: single-problem, or batched (``k.batched``) with a work queue.
 
-    ``slots``: epsilon's work-queue lanes (None: :func:`default_eps_slots`; 0: the single-problem kernel, vmapped).
+    ``slots``: epsilon's work-queue lanes (None: :func:`default_eps_slots`; 0: the single-problem kernel,
+    vmapped; -1: the single-problem kernel in a sequential ``lax.map``).
     """
     from mrjax.quality._epsilon import default_eps_slots, epsilon_batch, epsilon_kernel
     from mrjax.quality._qdistance import _q_block, default_slots
@@ -251,57 +254,97 @@ def _kernel(kind: str, norm: str, n_contacts: int, buffers, signed: bool, slots=
         def k(w, mask, cidx, U):
             # the whole chunk at once: the dual-simplex chains run through the work queue (see _q_block)
             r = _q_block(w, mask, U, None, default_slots())
-            return {"value": r.q, "force_closure": r.force_closure, "certified": r.certified & r.converged}
+            return {"value": r.q, "force_closure": r.force_closure, "certified": r.certified & r.converged,
+                    "lost": jnp.zeros_like(r.certified)}
 
         k.batched = True
 
+    elif eps_slots < 0:
+
+        def k(w, mask, cidx, U):
+            # the whole chunk, one search after the other: each stops at its own step count
+            r = lax.map(lambda ab: epsilon_kernel(ab[0], ab[1], cidx, U, n_contacts=n_contacts, norm=norm,
+                                                  buffers=buffers), (w, mask))
+            return {"value": r.value, "force_closure": r.force_closure, "certified": r.certified,
+                    "lost": r.lost_precision}
+
+        k.batched = True
     elif eps_slots:
 
         def k(w, mask, cidx, U):
             # the whole chunk at once: the searches run through the work queue (epsilon_batch)
             r = epsilon_batch(w, mask, cidx, U, n_contacts=n_contacts, norm=norm, buffers=buffers, slots=eps_slots)
-            return {"value": r.value, "force_closure": r.force_closure, "certified": r.certified}
+            return {"value": r.value, "force_closure": r.force_closure, "certified": r.certified,
+                    "lost": r.lost_precision}
 
         k.batched = True
     else:
 
         def k(w, mask, cidx, U):
             r = epsilon_kernel(w, mask, cidx, U, n_contacts=n_contacts, norm=norm, buffers=buffers)
-            return {"value": r.value, "force_closure": r.force_closure, "certified": r.certified}
+            return {"value": r.value, "force_closure": r.force_closure, "certified": r.certified,
+                    "lost": r.lost_precision}
 
     _KERNELS[key] = k
     return k
 
 
-def _recompute_uncertified(out, ws_list, kind, norm, U, lam, signed, retries, chunk_size, slots=None):
+def _recompute_uncertified(out, ws_list, kind, norm, U, lam, signed, retries, retries64, chunk_size, slots=None):
     """Recompute the cells a fixed-buffer kernel could not certify, with each of ``retries`` (buffers) in turn.
 
-    Reuses the cached chunk evaluator of :func:`_chunk_fn` on the listed cells
-    only, ``chunk_size`` at a time, padded to a power of two (few compiled shapes).
+    Cells whose search overflowed get the larger buffers; float32 cells whose
+    search lost precision (see :mod:`mrjax.quality._epa`) are recomputed in
+    float64 with ``retries64``. Reuses the cached chunk evaluator of
+    :func:`_chunk_fn` on the listed cells only, ``chunk_size`` at a time,
+    padded to a power of two (few compiled shapes).
     """
     bad = np.argwhere(~np.asarray(out["certified"]))
     if bad.size == 0 or (kind == "q" and signed):
         return out
+    bad = _retry_cells(out, bad, ws_list, kind, norm, U, lam, retries, chunk_size, slots)
+    if bad.size and ws_list[0].w.dtype.itemsize < 8:
+        # float32 searches that lost precision (see mrjax.quality._epa): the same cells in float64
+        with float64_scope():
+            f64 = lambda a: jnp.asarray(np.asarray(a), jnp.float64)  # noqa: E731
+            ws64 = [WrenchSet(w=f64(ws.w), mask=jnp.asarray(ws.mask), contact_index=jnp.asarray(ws.contact_index),
+                              torque_scale=f64(ws.torque_scale), n_contacts=ws.n_contacts) for ws in ws_list]
+            lam64 = (jnp.asarray(lam[0]), f64(lam[1]))
+            U64 = None if U is None else f64(U)
+            _retry_cells(out, bad, ws64, kind, norm, U64, lam64, retries64, chunk_size, slots, all_cells=True)
+    return out
+
+
+def _retry_cells(out, bad, ws_list, kind, norm, U, lam, retries, chunk_size, slots, all_cells=False):
+    """Recompute cells ``bad`` (rows of indices) with each of ``retries`` in turn, in place; the cells still uncertified.
+
+    Unless ``all_cells``, cells whose search lost precision are left as they are
+    (larger buffers cannot help them).
+    """
     n_contacts = sum(int(ws.n_contacts) for ws in ws_list)
     for buf in retries:
-        if bad.size == 0:
+        sel = np.ones(len(bad), bool) if all_cells else ~out["lost"][tuple(bad.T)]
+        todo = bad[sel]
+        if todo.size == 0:
             break
         fn = _chunk_fn(_kernel(kind, norm, n_contacts, buf, False, slots), len(ws_list))
-        cert_all = np.zeros(len(bad), bool)
-        for s in range(0, len(bad), chunk_size):
-            part = bad[s : s + chunk_size]
+        cert_all = np.zeros(len(todo), bool)
+        for s in range(0, len(todo), chunk_size):
+            part = todo[s : s + chunk_size]
             n = len(part)
             size = min(chunk_size, max(8, 1 << (n - 1).bit_length()))
             padded = np.concatenate([part, np.repeat(part[:1], size - n, axis=0)]) if size > n else part
             res = fn(tuple(ws_list), jnp.asarray(padded.T, jnp.int32), U, lam)
-            v, fc, cert = (np.asarray(res[key])[:n] for key in ("value", "force_closure", "certified"))
+            v, fc, cert, lost = (np.asarray(res[key])[:n] for key in ("value", "force_closure", "certified", "lost"))
             cells = tuple(part[cert].T)
             out["value"][cells] = v[cert]
             out["force_closure"][cells] = fc[cert]
             out["certified"][cells] = True
+            out["lost"][tuple(part.T)] = lost
             cert_all[s : s + n] = cert
-        bad = bad[~cert_all]
-    return out
+        keep = np.ones(len(bad), bool)
+        keep[np.flatnonzero(sel)[cert_all]] = False
+        bad = bad[keep]
+    return bad
 
 
 def _single_fc(ws: WrenchSet, chunk_size: int) -> np.ndarray:
@@ -349,9 +392,11 @@ def tuple_table(
             of :func:`mrjax.quality.epsilon_info` (small buffers with an
             iteration cap, then larger ones, only on the cells left uncertified).
         shard: shard each chunk over all devices present.
-        slots: epsilon metrics: work-queue lanes per chunk (default 32 on a
-            CPU, where it is 1.7x faster than the lock-step vmap, measured by
-            ``python -m benchmarks tables``; 0, the lock-step vmap, elsewhere).
+        slots: epsilon metrics: ``> 0`` runs each chunk's searches through a
+            work queue of that many lanes, ``0`` in a lock-step vmap. Default:
+            one search after the other on a CPU (each stops at its own step
+            count; compared with both in ``python -m benchmarks tables``), the
+            lock-step vmap elsewhere.
 
     Returns:
         ``QualityTable`` of shape ``(G_1, ..., G_N)``.
@@ -374,13 +419,16 @@ def tuple_table(
     kind, norm, U, label = _metric_spec(metric, dtype)
     if buffers:
         retries = (buffers.scaled(2), buffers.scaled(4))
+        retries64 = (buffers,) + retries
     else:
         buffers, retries = FIRST_PASSES[0], FIRST_PASSES[1:] + tuple(RETRY_BUFFERS)
+        retries64 = tuple(RETRY_BUFFERS)
     n_contacts = sum(int(ws.n_contacts) for ws in ws_list)
     kern = _kernel(kind, norm, n_contacts, buffers, signed, slots)
     out = combination_apply(kern, ws_list, U, torque_scale=torque_scale, chunk_size=chunk_size, shard=shard)
     out = {k: np.array(v) for k, v in out.items()}
-    out = _recompute_uncertified(out, ws_list, kind, norm, U, _lam_args(torque_scale, dtype), signed, retries, chunk_size, slots)
+    out = _recompute_uncertified(out, ws_list, kind, norm, U, _lam_args(torque_scale, dtype), signed, retries, retries64,
+                                 chunk_size, slots)
     if not out["certified"].all():
         import warnings
 
