@@ -78,6 +78,12 @@ class Buffers(NamedTuple):
             A batched (vmapped) search runs in lock step until its slowest
             problem stops, so a cap on a first pass with small buffers bounds
             the cost of the whole batch by the common case.
+        tiers: horizon sizes below ``hmax`` (ascending) for which a step
+            computes only that many new facet planes, chosen by a real branch
+            (``lax.switch``) on the step's horizon size: for a search that is
+            NOT vmapped (a sequential ``lax.map``), where most steps have a
+            small horizon (median 36, 90% <= 76 on the benchmark's sets).
+            Under ``vmap`` a branch runs every arm, so leave it empty there.
     """
 
     vmax: int = 64
@@ -85,6 +91,7 @@ class Buffers(NamedTuple):
     vismax: int = 128
     hmax: int = 256
     iter_cap: int = 0
+    tiers: tuple = ()
 
     def scaled(self, k: int) -> "Buffers":
         """Buffers ``k`` times larger (``vmax`` is capped at 64 by the ridge keys), without an iteration cap."""
@@ -321,7 +328,7 @@ def _gauge_fn(ctx):
 
 def _epa_init(w, member, gauge_vertices, with_origin, buffers, active=True):
     """Problem data (``ctx``) and the initial search state of ONE problem; ``active=False``: an empty, finished one."""
-    vmax, fmax, vismax, hmax, iter_cap = buffers
+    vmax, fmax, vismax, hmax, iter_cap, _ = buffers
     assert vmax <= 1 << _BITS
     dtype = w.dtype
     G = member.shape[0]
@@ -352,7 +359,7 @@ def _epa_init(w, member, gauge_vertices, with_origin, buffers, active=True):
 
 def _epa_step(ctx, st, with_origin, buffers):
     """One expansion step of ONE problem (or its certified / overflowed stop)."""
-    vmax, fmax, vismax, hmax, iter_cap = buffers
+    vmax, fmax, vismax, hmax, iter_cap, tiers = buffers
     w, member, tau, c = ctx["w"], ctx["member"], ctx["tau"], ctx["c"]
     gauge = _gauge_fn(ctx)
     int_max = jnp.iinfo(jnp.int32).max
@@ -377,20 +384,44 @@ def _epa_step(ctx, st, with_origin, buffers):
     vis = act & (N @ p > D + tau)
     nvis = jnp.sum(vis, dtype=jnp.int32)
     vis_ids = compact(vis, vismax, 0)
-    vis_ok = jnp.arange(vismax) < nvis
-    keys = jnp.where(vis_ok[:, None], _ridge_keys(F[vis_ids]), int_max).reshape(-1)
-    ks = jnp.sort(keys)
-    prev = jnp.concatenate([jnp.full((1,), -1, jnp.int32), ks[:-1]])
-    nxt = jnp.concatenate([ks[1:], jnp.full((1,), -1, jnp.int32)])
-    uniq = (ks != prev) & (ks != nxt) & (ks != int_max)
-    nh = jnp.sum(uniq, dtype=jnp.int32)
-    hpos = compact(uniq, hmax, 0)
+
+    def horizon(k):
+        """The horizon ridges from the first ``k`` visible facets (all of them when ``nvis <= k``)."""
+
+        def f(_):
+            keys = jnp.where((jnp.arange(k) < nvis)[:, None], _ridge_keys(F[vis_ids[:k]]), int_max).reshape(-1)
+            ks = jnp.sort(keys)
+            prev = jnp.concatenate([jnp.full((1,), -1, jnp.int32), ks[:-1]])
+            nxt = jnp.concatenate([ks[1:], jnp.full((1,), -1, jnp.int32)])
+            uniq = (ks != prev) & (ks != nxt) & (ks != int_max)
+            return jnp.sum(uniq, dtype=jnp.int32), _decode(ks[compact(uniq, hmax, 0)])  # (hmax, 5)
+
+        return f
+
+    tiers = tuple(t for t in tiers if t < hmax)
+    vtiers = tuple(t // 2 for t in tiers if t // 2 < vismax)  # visible facets: about half the horizon
+    if vtiers:
+        arm = sum((nvis > t).astype(jnp.int32) for t in vtiers)
+        nh, ridges = lax.switch(arm, [horizon(k) for k in vtiers + (vismax,)], None)
+    else:
+        nh, ridges = horizon(vismax)(None)
     h_ok = jnp.arange(hmax) < nh
-    ridges = _decode(ks[hpos])  # (hmax, 5)
     nv_c = jnp.minimum(nv, vmax - 1)
     newF = jnp.concatenate([ridges, jnp.full((hmax, 1), nv_c, jnp.int32)], axis=-1)
     V2 = V.at[nv_c].set(p)
-    newN, newD = facet_plane(V2[newF], c)
+    if tiers:
+
+        def planes(k):
+            def f(_):
+                n, d = facet_plane(V2[newF[:k]], c)
+                return jnp.zeros((hmax, DIM), V.dtype).at[:k].set(n), jnp.zeros((hmax,), V.dtype).at[:k].set(d)
+
+            return f
+
+        arm = sum((nh > t).astype(jnp.int32) for t in tiers)  # the first tier that holds the horizon
+        newN, newD = lax.switch(arm, [planes(k) for k in tiers + (hmax,)], None)
+    else:
+        newN, newD = facet_plane(V2[newF], c)
 
     free = ~act | vis
     nfree = jnp.sum(free, dtype=jnp.int32)

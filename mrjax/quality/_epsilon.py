@@ -51,6 +51,8 @@ FIRST_PASSES = (
 )
 #: Then DEFAULT_BUFFERS, 2x and 4x larger ones, without a cap.
 RETRY_BUFFERS = (DEFAULT_BUFFERS, DEFAULT_BUFFERS.scaled(2), DEFAULT_BUFFERS.scaled(4))
+#: Horizon tiers of searches run one after the other (a sequential map; see :class:`Buffers`).
+SEQUENTIAL_TIERS = (32, 64)
 #: Incremented each time ``epsilon_kernel`` is traced (tests check it traces once per shape).
 TRACE_COUNT = {"epsilon_kernel": 0}
 
@@ -192,12 +194,15 @@ def epsilon_batch(w, mask, contact_index, gauge_vertices=None, *, n_contacts: in
 def _batched(w, mask, cidx, gv, *, n_contacts, norm, buffers, has_gauge, slots=0):
     if slots:
         return epsilon_batch(w, mask, cidx, gv, n_contacts=n_contacts, norm=norm, buffers=buffers, slots=slots)
+    if jax.default_backend() == "cpu":
+        # On CPU a sequential map lets each problem stop at its own iteration count (about 3x faster than
+        # vmap, measured), and branch on each step's horizon size (SEQUENTIAL_TIERS). Accelerators use vmap.
+        kern = functools.partial(epsilon_kernel, n_contacts=n_contacts, norm=norm,
+                                 buffers=buffers._replace(tiers=SEQUENTIAL_TIERS))
+        one = (lambda ab: kern(ab[0], ab[1], cidx, gv)) if has_gauge else (lambda ab: kern(ab[0], ab[1], cidx))
+        return lax.map(one, (w, mask))
     kern = functools.partial(epsilon_kernel, n_contacts=n_contacts, norm=norm, buffers=buffers)
     one = (lambda ab: kern(ab[0], ab[1], cidx, gv)) if has_gauge else (lambda ab: kern(ab[0], ab[1], cidx))
-    if jax.default_backend() == "cpu":
-        # On CPU the per-problem while loop is op-overhead bound; a sequential map lets each problem stop
-        # at its own iteration count (about 3x faster than vmap, measured). Accelerators use vmap.
-        return lax.map(one, (w, mask))
     return jax.vmap(one)((w, mask))
 
 
