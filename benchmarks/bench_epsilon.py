@@ -122,7 +122,7 @@ def run(quick: bool, chunk_size: int | None = None) -> dict:
     ref1 = np.array(_qhull_many(ref_ws[sub1]))
     q1 = (time.perf_counter() - t0) / len(sub1)
     subp = rng.choice(n, size=min(n_subp, n), replace=False)
-    cores = os.cpu_count() or 1
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)  # pinned: the cores allowed
     with mp.get_context("spawn").Pool(cores) as pool:
         pool.map(_qhull_many, np.array_split(ref_ws[subp[: 2 * cores]], cores))  # start workers
         t0 = time.perf_counter()

@@ -63,7 +63,7 @@ def run(quick: bool) -> dict:
     n_mp = 16 if quick else 400
     chunk = 32 if quick else (8192 if gpu else 256)
     n_x = chunk * (1 if quick else (4 if gpu else 2))
-    cores = os.cpu_count() or 1
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)  # pinned: the cores allowed
     dtype = "float64" if jax.config.jax_enable_x64 else "float32"
     rows = []
     notes = []
