@@ -59,6 +59,41 @@ def _facet_plane_cofactors(X, c):
     return jnp.stack(n, axis=-1), d
 
 
+def _facet_plane_cgs2_major(X, c):
+    """Candidate (not used by the search): ``facet_plane``'s Gram-Schmidt with the coordinates on a leading axis.
+
+    The same arithmetic; its ~35 reductions then run over a major axis of 6
+    (contiguous rows of the batch) instead of the minor one.
+    """
+    import jax.numpy as jnp
+    from jax import lax
+
+    tiny = jnp.finfo(X.dtype).tiny ** 0.5
+    Xt = jnp.moveaxis(X, (-2, -1), (0, 1))  # (6 pts, 6 coords, ...)
+    ct = jnp.moveaxis(jnp.broadcast_to(c[..., None, :], X.shape[:-1]), -1, 0)[:, 0] if c.ndim > 1 else c.reshape((6,) + (1,) * (X.ndim - 2))
+
+    def dot(a, b):
+        return jnp.sum(a * b, axis=0)
+
+    def unit(v):
+        nn = dot(v, v)
+        ok = nn > tiny
+        return v * (lax.rsqrt(jnp.where(ok, nn, 1.0)) * ok)
+
+    def project_off(v, qs):
+        for _ in range(2):
+            for q in qs:
+                v = v - dot(v, q) * q
+        return v
+
+    qs = []
+    for i in range(1, 6):
+        qs.append(unit(project_off(Xt[i] - Xt[0], qs)))
+    n = unit(project_off(Xt[0] - ct, qs))
+    d = jnp.mean(jnp.sum(Xt * n, axis=1), axis=0)
+    return jnp.moveaxis(n, 0, -1), d
+
+
 def run(quick: bool) -> dict:
     import jax
     import jax.numpy as jnp
@@ -91,6 +126,8 @@ def run(quick: bool) -> dict:
                 f"new facet planes ({buf.hmax} per problem)": (jax.jit(jax.vmap(_epa.facet_plane)), (X, ctx["c"])),
                 f"new facet planes by cofactors ({buf.hmax} per problem; candidate)":
                     (jax.jit(jax.vmap(_facet_plane_cofactors)), (X, ctx["c"])),
+                f"new facet planes, coordinates leading ({buf.hmax} per problem; candidate)":
+                    (jax.jit(jax.vmap(_facet_plane_cgs2_major)), (X, ctx["c"])),
                 f"sort of ridge keys ({buf.vismax * 6} per problem)": (jax.jit(lambda k: jnp.sort(k, axis=-1)), (keys,)),
                 f"visibility N @ p ({buf.fmax} facets)": (jax.jit(lambda N, q: jnp.einsum("bfi,bi->bf", N, q)), (st["N"], p)),
             }
