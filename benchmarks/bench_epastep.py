@@ -19,46 +19,6 @@ from benchmarks._harness import timeit
 from benchmarks.bench_epsilon import _pairs, _x64
 
 
-def _facet_plane_cofactors(X, c):
-    """Candidate (not used by the search): ``facet_plane`` by the generalized cross product of the 5 edges.
-
-    Purely elementwise over the batch (2x2 ... 5x5 minors shared bottom-up, ~350
-    flops a plane, no reductions), so XLA can fuse it into few kernels, where the
-    Gram-Schmidt of ``facet_plane`` is a chain of ~35 reductions over 6 entries.
-    """
-    import itertools
-
-    import jax.numpy as jnp
-    from jax import lax
-
-    tiny = jnp.finfo(X.dtype).tiny ** 0.5
-    Xt = jnp.moveaxis(X, (-2, -1), (0, 1))  # (6 pts, 6 coords, ...)
-    E = [[Xt[i, j] - Xt[0, j] for j in range(6)] for i in range(1, 6)]  # 5 rows x 6 cols
-    # minors of the last r rows over column subsets, r = 1..5 (Laplace along the first of those rows)
-    M = {(j,): E[4][j] for j in range(6)}
-    for r in range(2, 6):
-        row = E[5 - r]
-        M2 = {}
-        for cols in itertools.combinations(range(6), r):
-            acc = None
-            for k, j in enumerate(cols):
-                rest = cols[:k] + cols[k + 1:]
-                term = row[j] * M[rest]
-                acc = term if acc is None else (acc + term if k % 2 == 0 else acc - term)
-            M2[cols] = acc
-        M = M2
-    # n_j = (-1)^j det(E without column j)
-    n = [M[tuple(i for i in range(6) if i != j)] * (1 if j % 2 == 0 else -1) for j in range(6)]
-    ct = [jnp.broadcast_to(c[..., j] if c.ndim > 1 else c[j], n[0].shape) for j in range(6)]
-    s = sum((Xt[0, j] - ct[j]) * n[j] for j in range(6))
-    nn = sum(v * v for v in n)
-    ok = nn > tiny * tiny
-    inv = lax.rsqrt(jnp.where(ok, nn, 1.0)) * jnp.where(s < 0, -1.0, 1.0) * ok
-    n = [v * inv for v in n]
-    d = sum(sum(Xt[i, j] * n[j] for j in range(6)) for i in range(6)) / 6
-    return jnp.stack(n, axis=-1), d
-
-
 def _facet_plane_cgs2_major(X, c):
     """Candidate (not used by the search): ``facet_plane``'s Gram-Schmidt with the coordinates on a leading axis.
 
@@ -112,7 +72,7 @@ def run(quick: bool) -> dict:
             cidx = jnp.asarray(ws.contact_index, jnp.int32)
             mem = jax.vmap(lambda mm: _members(mm, cidx, ws.n_contacts, "L1"))(m)
             init = jax.jit(jax.vmap(lambda a, b: _epa._epa_init(a, b, None, False, buf)))
-            step = jax.jit(jax.vmap(lambda c, s: _epa._epa_step(c, s, False, buf)))
+            step = jax.jit(jax.vmap(lambda c, s: _epa._epa_step(c, s, False, buf)))  # Gram-Schmidt planes
             ctx, st = init(w, mem)
             for _ in range(6):
                 st = step(ctx, st)
@@ -124,8 +84,8 @@ def run(quick: bool) -> dict:
             parts = {
                 "whole step (vmapped _epa_step)": (step, (ctx, st)),
                 f"new facet planes ({buf.hmax} per problem)": (jax.jit(jax.vmap(_epa.facet_plane)), (X, ctx["c"])),
-                f"new facet planes by cofactors ({buf.hmax} per problem; candidate)":
-                    (jax.jit(jax.vmap(_facet_plane_cofactors)), (X, ctx["c"])),
+                f"new facet planes by cofactors ({buf.hmax} per problem; the search uses them on accelerators)":
+                    (jax.jit(jax.vmap(_epa.facet_plane_cofactors)), (X, ctx["c"])),
                 f"new facet planes, coordinates leading ({buf.hmax} per problem; candidate)":
                     (jax.jit(jax.vmap(_facet_plane_cgs2_major)), (X, ctx["c"])),
                 f"sort of ridge keys ({buf.vismax * 6} per problem)": (jax.jit(lambda k: jnp.sort(k, axis=-1)), (keys,)),

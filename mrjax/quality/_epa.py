@@ -54,6 +54,8 @@ from __future__ import annotations
 
 from typing import NamedTuple, Optional
 
+import itertools
+
 import jax
 import jax.numpy as jnp
 from jax import lax
@@ -84,6 +86,8 @@ class Buffers(NamedTuple):
             NOT vmapped (a sequential ``lax.map``), where most steps have a
             small horizon (median 36, 90% <= 76 on the benchmark's sets).
             Under ``vmap`` a branch runs every arm, so leave it empty there.
+        cofactor_planes: new facet planes by :func:`facet_plane_cofactors`
+            (fast on accelerators) instead of :func:`facet_plane`.
     """
 
     vmax: int = 64
@@ -92,6 +96,7 @@ class Buffers(NamedTuple):
     hmax: int = 256
     iter_cap: int = 0
     tiers: tuple = ()
+    cofactor_planes: bool = False
 
     def scaled(self, k: int) -> "Buffers":
         """Buffers ``k`` times larger (``vmax`` is capped at 64 by the ridge keys), without an iteration cap."""
@@ -161,6 +166,49 @@ def facet_plane(X: jax.Array, c: jax.Array):
     n = unit(r)
     d = jnp.mean(jnp.einsum("...ij,...j->...i", X, n), axis=-1)
     return n, d
+
+
+def facet_plane_cofactors(X: jax.Array, c: jax.Array):
+    """:func:`facet_plane` by the generalized cross product of the 5 edge vectors (cofactors).
+
+    ``n_j = (-1)^j det(E without column j)`` with ``E`` the edges ``x_i - x_0``;
+    the 2x2 ... 5x5 minors are shared bottom-up (~350 flops a plane) and every
+    operation is elementwise over the leading axes -- no reductions -- so XLA
+    fuses it into few kernels. On an H100 it is 6.4x faster than the
+    Gram-Schmidt of :func:`facet_plane` on a batch of 32,768 x 128 planes
+    (``python -m benchmarks epastep``), where the latter's chain of ~35 small
+    reductions was the whole cost of a search step. Its accuracy is of the
+    same order (float32 normals of random facets: 1.5e-5 vs 1.8e-5 off float64).
+    Used by the search on accelerators; the differentiable value is always
+    re-solved with :func:`facet_plane`.
+    """
+
+    tiny = jnp.finfo(X.dtype).tiny ** 0.5
+    Xt = jnp.moveaxis(X, (-2, -1), (0, 1))  # (6 pts, 6 coords, ...)
+    E = [[Xt[i, j] - Xt[0, j] for j in range(6)] for i in range(1, 6)]  # 5 rows x 6 cols
+    # minors of the last r rows over column subsets, r = 1..5 (Laplace along the first of those rows)
+    M = {(j,): E[4][j] for j in range(6)}
+    for r in range(2, 6):
+        row = E[5 - r]
+        M2 = {}
+        for cols in itertools.combinations(range(6), r):
+            acc = None
+            for k, j in enumerate(cols):
+                rest = cols[:k] + cols[k + 1:]
+                term = row[j] * M[rest]
+                acc = term if acc is None else (acc + term if k % 2 == 0 else acc - term)
+            M2[cols] = acc
+        M = M2
+    # n_j = (-1)^j det(E without column j)
+    n = [M[tuple(i for i in range(6) if i != j)] * (1 if j % 2 == 0 else -1) for j in range(6)]
+    ct = [jnp.broadcast_to(c[..., j] if c.ndim > 1 else c[j], n[0].shape) for j in range(6)]
+    s = sum((Xt[0, j] - ct[j]) * n[j] for j in range(6))
+    nn = sum(v * v for v in n)
+    ok = nn > tiny * tiny
+    inv = lax.rsqrt(jnp.where(ok, nn, 1.0)) * jnp.where(s < 0, -1.0, 1.0) * ok
+    n = [v * inv for v in n]
+    d = sum(sum(Xt[i, j] * n[j] for j in range(6)) for i in range(6)) / 6
+    return jnp.stack(n, axis=-1), d
 
 
 def group_support(w, member, u, with_origin: bool = False):
@@ -328,7 +376,7 @@ def _gauge_fn(ctx):
 
 def _epa_init(w, member, gauge_vertices, with_origin, buffers, active=True):
     """Problem data (``ctx``) and the initial search state of ONE problem; ``active=False``: an empty, finished one."""
-    vmax, fmax, vismax, hmax, iter_cap, _ = buffers
+    vmax, fmax, vismax, hmax, iter_cap, _, _ = buffers
     assert vmax <= 1 << _BITS
     dtype = w.dtype
     G = member.shape[0]
@@ -359,7 +407,8 @@ def _epa_init(w, member, gauge_vertices, with_origin, buffers, active=True):
 
 def _epa_step(ctx, st, with_origin, buffers):
     """One expansion step of ONE problem (or its certified / overflowed stop)."""
-    vmax, fmax, vismax, hmax, iter_cap, tiers = buffers
+    vmax, fmax, vismax, hmax, iter_cap, tiers, cofactor = buffers
+    plane = facet_plane_cofactors if cofactor else facet_plane
     w, member, tau, c = ctx["w"], ctx["member"], ctx["tau"], ctx["c"]
     gauge = _gauge_fn(ctx)
     int_max = jnp.iinfo(jnp.int32).max
@@ -413,7 +462,7 @@ def _epa_step(ctx, st, with_origin, buffers):
 
         def planes(k):
             def f(_):
-                n, d = facet_plane(V2[newF[:k]], c)
+                n, d = plane(V2[newF[:k]], c)
                 return jnp.zeros((hmax, DIM), V.dtype).at[:k].set(n), jnp.zeros((hmax,), V.dtype).at[:k].set(d)
 
             return f
@@ -421,7 +470,7 @@ def _epa_step(ctx, st, with_origin, buffers):
         arm = sum((nh > t).astype(jnp.int32) for t in tiers)  # the first tier that holds the horizon
         newN, newD = lax.switch(arm, [planes(k) for k in tiers + (hmax,)], None)
     else:
-        newN, newD = facet_plane(V2[newF], c)
+        newN, newD = plane(V2[newF], c)
 
     free = ~act | vis
     nfree = jnp.sum(free, dtype=jnp.int32)

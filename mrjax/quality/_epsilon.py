@@ -53,6 +53,14 @@ FIRST_PASSES = (
 RETRY_BUFFERS = (DEFAULT_BUFFERS, DEFAULT_BUFFERS.scaled(2), DEFAULT_BUFFERS.scaled(4))
 #: Horizon tiers of searches run one after the other (a sequential map; see :class:`Buffers`).
 SEQUENTIAL_TIERS = (32, 64)
+def search_buffers(buffers: Buffers, sequential: bool = False) -> Buffers:
+    """``buffers`` with the search options of this backend: horizon tiers for a sequential search on a CPU,
+    cofactor facet planes on accelerators (6.4x faster there, see :func:`mrjax.quality._epa.facet_plane_cofactors`)."""
+    if jax.default_backend() == "cpu":
+        return buffers._replace(tiers=SEQUENTIAL_TIERS) if sequential else buffers
+    return buffers._replace(cofactor_planes=True)
+
+
 #: Incremented each time ``epsilon_kernel`` is traced (tests check it traces once per shape).
 TRACE_COUNT = {"epsilon_kernel": 0}
 
@@ -186,7 +194,8 @@ def epsilon_batch(w, mask, contact_index, gauge_vertices=None, *, n_contacts: in
     gv = None if gauge_vertices is None else lax.stop_gradient(gauge_vertices.astype(w.dtype))
     w0 = lax.stop_gradient(w)
     problem = lambda i: (w0[i], _members(mask[i], contact_index, n_contacts, norm))  # noqa: E731
-    out = epa_search_queue(problem, w.shape[0], gv, with_origin=norm == "Linf", buffers=buffers, slots=slots)
+    out = epa_search_queue(problem, w.shape[0], gv, with_origin=norm == "Linf", buffers=search_buffers(buffers),
+                           slots=slots)
     return jax.vmap(lambda wi, oi: _from_search(wi, oi, gv))(w, out)
 
 
@@ -198,10 +207,10 @@ def _batched(w, mask, cidx, gv, *, n_contacts, norm, buffers, has_gauge, slots=0
         # On CPU a sequential map lets each problem stop at its own iteration count (about 3x faster than
         # vmap, measured), and branch on each step's horizon size (SEQUENTIAL_TIERS). Accelerators use vmap.
         kern = functools.partial(epsilon_kernel, n_contacts=n_contacts, norm=norm,
-                                 buffers=buffers._replace(tiers=SEQUENTIAL_TIERS))
+                                 buffers=search_buffers(buffers, sequential=True))
         one = (lambda ab: kern(ab[0], ab[1], cidx, gv)) if has_gauge else (lambda ab: kern(ab[0], ab[1], cidx))
         return lax.map(one, (w, mask))
-    kern = functools.partial(epsilon_kernel, n_contacts=n_contacts, norm=norm, buffers=buffers)
+    kern = functools.partial(epsilon_kernel, n_contacts=n_contacts, norm=norm, buffers=search_buffers(buffers))
     one = (lambda ab: kern(ab[0], ab[1], cidx, gv)) if has_gauge else (lambda ab: kern(ab[0], ab[1], cidx))
     return jax.vmap(one)((w, mask))
 
@@ -354,6 +363,7 @@ def epsilon_info(
     traced = not all(is_concrete(a) for a in (ws.w, ws.mask, ws.contact_index) + (() if gv is None else (gv,)))
     if traced:
         buf = buffers or SAFE_BUFFERS
+        buf = search_buffers(buf)
         r = jax.vmap(lambda a, b: epsilon_kernel(a, b, cidx, gv, buffers=buf, **kw))(w, mask)
         jax.debug.callback(_warn_uncertified, jnp.all(r.certified))
     else:

@@ -240,7 +240,7 @@ def _kernel(kind: str, norm: str, n_contacts: int, buffers, signed: bool, slots=
     ``slots``: epsilon's work-queue lanes (None: :func:`default_eps_slots`; 0: the single-problem kernel,
     vmapped; -1: the single-problem kernel in a sequential ``lax.map``).
     """
-    from mrjax.quality._epsilon import SEQUENTIAL_TIERS, default_eps_slots, epsilon_batch, epsilon_kernel
+    from mrjax.quality._epsilon import default_eps_slots, epsilon_batch, epsilon_kernel, search_buffers
     from mrjax.quality._qdistance import _q_block, default_slots
 
     eps_slots = default_eps_slots() if slots is None else int(slots)
@@ -264,7 +264,7 @@ def _kernel(kind: str, norm: str, n_contacts: int, buffers, signed: bool, slots=
         def k(w, mask, cidx, U):
             # the whole chunk, one search after the other: each stops at its own step count
             r = lax.map(lambda ab: epsilon_kernel(ab[0], ab[1], cidx, U, n_contacts=n_contacts, norm=norm,
-                                                  buffers=buffers._replace(tiers=SEQUENTIAL_TIERS)), (w, mask))
+                                                  buffers=search_buffers(buffers, sequential=True)), (w, mask))
             return {"value": r.value, "force_closure": r.force_closure, "certified": r.certified,
                     "lost": r.lost_precision}
 
@@ -281,7 +281,7 @@ def _kernel(kind: str, norm: str, n_contacts: int, buffers, signed: bool, slots=
     else:
 
         def k(w, mask, cidx, U):
-            r = epsilon_kernel(w, mask, cidx, U, n_contacts=n_contacts, norm=norm, buffers=buffers)
+            r = epsilon_kernel(w, mask, cidx, U, n_contacts=n_contacts, norm=norm, buffers=search_buffers(buffers))
             return {"value": r.value, "force_closure": r.force_closure, "certified": r.certified,
                     "lost": r.lost_precision}
 
