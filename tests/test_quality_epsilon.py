@@ -227,6 +227,31 @@ def test_float32_lost_precision_is_never_certified():
     np.testing.assert_allclose(np.diag(np.asarray(t.value, np.float64)), ref, atol=1e-4, rtol=0)
 
 
+@pytest.mark.parametrize("dtype,tol", [(np.float64, 1e-9), (np.float32, 1e-4)])
+def test_cofactor_planes_search_matches_qhull(dtype, tol):
+    """The accelerator search (cofactor facet planes, vmapped) against qhull on a CPU, both dtypes."""
+    from mrjax.quality._epa import Buffers, facet_plane, facet_plane_cofactors
+
+    rng = np.random.default_rng(31)
+    P, N, MU = _grasps(rng, 300, 4)
+    cs = mq.ContactSet.create(P.astype(dtype), N.astype(dtype), MU.astype(dtype))
+    ws = mq.primitive_wrenches(cs, n_edges=4)
+    cidx = jnp.asarray(ws.contact_index, jnp.int32)
+    buf = Buffers(cofactor_planes=True)
+    r = jax.jit(jax.vmap(lambda a, b: mq.epsilon_kernel(a, b, cidx, n_contacts=ws.n_contacts, buffers=buf)))(ws.w, ws.mask)
+    ref = np.array([qhull_epsilon(w)[0] for w in np.asarray(ws.w, np.float64)])
+    v, cert = np.asarray(r.value, np.float64), np.asarray(r.certified)
+    assert cert.mean() > 0.99 and not np.any(np.asarray(r.lost_precision) & cert)
+    np.testing.assert_allclose(v[cert], ref[cert], atol=tol, rtol=0)
+    assert 0 < int(np.sum(ref[cert] > 1e-6)) < cert.sum()  # both verdicts occur
+    # the planes themselves agree with Gram-Schmidt's
+    X = jnp.asarray(rng.normal(size=(64, 6, 6)).astype(dtype))
+    c = jnp.zeros(6, dtype)
+    (n1, d1), (n2, d2) = facet_plane(X, c), facet_plane_cofactors(X, c)
+    np.testing.assert_allclose(np.asarray(n2), np.asarray(n1), atol=1e3 * np.finfo(dtype).eps)
+    np.testing.assert_allclose(np.asarray(d2), np.asarray(d1), atol=1e3 * np.finfo(dtype).eps)
+
+
 def test_degenerate_inputs_zero_not_nan_and_finite_gradients():
     """mu = 0 antipodal pair, one contact, all masked, coincident contacts at the centre: 0, not FC, finite grads."""
     P = np.zeros((4, 4, 3))
