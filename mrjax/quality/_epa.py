@@ -87,7 +87,9 @@ class Buffers(NamedTuple):
             small horizon (median 36, 90% <= 76 on the benchmark's sets).
             Under ``vmap`` a branch runs every arm, so leave it empty there.
         cofactor_planes: new facet planes by :func:`facet_plane_cofactors`
-            (fast on accelerators) instead of :func:`facet_plane`.
+            (fast on accelerators) instead of :func:`facet_plane`; None: the
+            callers in :mod:`mrjax.quality._epsilon` choose by backend (the
+            kernel itself reads None as False).
     """
 
     vmax: int = 64
@@ -96,7 +98,7 @@ class Buffers(NamedTuple):
     hmax: int = 256
     iter_cap: int = 0
     tiers: tuple = ()
-    cofactor_planes: bool = False
+    cofactor_planes: Optional[bool] = None
 
     def scaled(self, k: int) -> "Buffers":
         """Buffers ``k`` times larger (``vmax`` is capped at 64 by the ridge keys), without an iteration cap."""
@@ -408,7 +410,7 @@ def _epa_init(w, member, gauge_vertices, with_origin, buffers, active=True):
 def _epa_step(ctx, st, with_origin, buffers):
     """One expansion step of ONE problem (or its certified / overflowed stop)."""
     vmax, fmax, vismax, hmax, iter_cap, tiers, cofactor = buffers
-    plane = facet_plane_cofactors if cofactor else facet_plane
+    plane = facet_plane_cofactors if bool(cofactor) else facet_plane
     w, member, tau, c = ctx["w"], ctx["member"], ctx["tau"], ctx["c"]
     gauge = _gauge_fn(ctx)
     int_max = jnp.iinfo(jnp.int32).max

@@ -58,7 +58,12 @@ def search_buffers(buffers: Buffers, sequential: bool = False) -> Buffers:
     cofactor facet planes on accelerators (6.4x faster there, see :func:`mrjax.quality._epa.facet_plane_cofactors`)."""
     if jax.default_backend() == "cpu":
         return buffers._replace(tiers=SEQUENTIAL_TIERS) if sequential else buffers
-    return buffers._replace(cofactor_planes=True)
+    return buffers._replace(cofactor_planes=True) if buffers.cofactor_planes is None else buffers
+
+
+def robust(buffers_seq):
+    """The same buffers with Gram-Schmidt facet planes (the retry of searches that lost precision)."""
+    return tuple(b._replace(cofactor_planes=False) for b in buffers_seq)
 
 
 #: Incremented each time ``epsilon_kernel`` is traced (tests check it traces once per shape).
@@ -386,8 +391,16 @@ def epsilon_info(
             rr = _run_chunks(w[bad], mask[bad], cidx, gv, buffers=buf, chunk=chunk, **kw)
             r = jax.tree.map(lambda a, b: a.at[bad].set(b), r, rr)
         bad = np.flatnonzero(~np.asarray(r.certified))
+        if bad.size and jax.default_backend() != "cpu":
+            # searches that lost precision with the accelerators' cofactor planes: Gram-Schmidt ones
+            for buf in robust(RETRY_BUFFERS):
+                rr = _run_chunks(w[bad], mask[bad], cidx, gv, buffers=buf, chunk=chunk, **kw)
+                r = jax.tree.map(lambda a, b: a.at[bad].set(b), r, rr)
+                bad = np.flatnonzero(~np.asarray(r.certified))
+                if bad.size == 0 or bool(np.all(np.asarray(r.lost_precision)[bad])):
+                    break
         if bad.size and w.dtype.itemsize < 8:
-            r = _float64_retry(r, bad, w, mask, cidx, gv, passes=tuple(RETRY_BUFFERS), chunk=chunk, **kw)
+            r = _float64_retry(r, bad, w, mask, cidx, gv, passes=robust(RETRY_BUFFERS), chunk=chunk, **kw)
             bad = np.flatnonzero(~np.asarray(r.certified))
         if bad.size:
             why = "lost precision" if bool(np.any(np.asarray(r.lost_precision)[bad])) else "overflowed"

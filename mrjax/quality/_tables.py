@@ -298,10 +298,15 @@ def _recompute_uncertified(out, ws_list, kind, norm, U, lam, signed, retries, re
     :func:`_chunk_fn` on the listed cells only, ``chunk_size`` at a time,
     padded to a power of two (few compiled shapes).
     """
+    from mrjax.quality._epsilon import robust
+
     bad = np.argwhere(~np.asarray(out["certified"]))
     if bad.size == 0 or (kind == "q" and signed):
         return out
     bad = _retry_cells(out, bad, ws_list, kind, norm, U, lam, retries, chunk_size, slots)
+    if bad.size and jax.default_backend() != "cpu":
+        # searches that lost precision with the accelerators' cofactor planes: Gram-Schmidt ones
+        bad = _retry_cells(out, bad, ws_list, kind, norm, U, lam, robust(retries64), chunk_size, slots, all_cells=True)
     if bad.size and ws_list[0].w.dtype.itemsize < 8:
         # float32 searches that lost precision (see mrjax.quality._epa): the same cells in float64
         with float64_scope():
@@ -310,7 +315,7 @@ def _recompute_uncertified(out, ws_list, kind, norm, U, lam, signed, retries, re
                               torque_scale=f64(ws.torque_scale), n_contacts=ws.n_contacts) for ws in ws_list]
             lam64 = (jnp.asarray(lam[0]), f64(lam[1]))
             U64 = None if U is None else f64(U)
-            _retry_cells(out, bad, ws64, kind, norm, U64, lam64, retries64, chunk_size, slots, all_cells=True)
+            _retry_cells(out, bad, ws64, kind, norm, U64, lam64, robust(retries64), chunk_size, slots, all_cells=True)
     return out
 
 
