@@ -53,6 +53,8 @@ FIRST_PASSES = (
 RETRY_BUFFERS = (DEFAULT_BUFFERS, DEFAULT_BUFFERS.scaled(2), DEFAULT_BUFFERS.scaled(4))
 #: Horizon tiers of searches run one after the other (a sequential map; see :class:`Buffers`).
 SEQUENTIAL_TIERS = (32, 64)
+
+
 def search_buffers(buffers: Buffers, sequential: bool = False) -> Buffers:
     """``buffers`` with the search options of this backend: horizon tiers for a sequential search on a CPU,
     cofactor facet planes on accelerators (6.4x faster there, see :func:`mrjax.quality._epa.facet_plane_cofactors`)."""
