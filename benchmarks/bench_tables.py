@@ -104,20 +104,34 @@ def run(quick: bool) -> dict:
                                                              for r in (r1, r2, r3)], np.einsum("i,j,k->ijk", r1, r2, r3))
                 jax.block_until_ready(mco.plan_all(warm).quality)  # compiles the decision kernel for these shapes
 
+                parts = {}
+
+                def timed(name, f):
+                    t0 = time.perf_counter()
+                    out = f()
+                    parts[name] = parts.get(name, 0.0) + time.perf_counter() - t0
+                    return out
+
                 def end_to_end():
-                    true = mq.tuple_table(wss, "epsilon", chunk_size=chunk)
-                    own = [[np.asarray(mq.tuple_table([w, w], "epsilon", chunk_size=chunk).value),
-                            np.asarray(mq.tuple_table([w, w, w], "epsilon", chunk_size=chunk).value)] for w in wss]
-                    single = [np.asarray(mq.single_table(w).value) for w in wss]
-                    tables = mco.tables_from_arrays(single=single, own=own, true=np.asarray(true.value),
-                                                    valid=[s > 0 for s in single])
-                    return jax.block_until_ready(mco.plan_all(tables).quality), tables
+                    true = timed("true triple", lambda: np.asarray(mq.tuple_table(wss, "epsilon", chunk_size=chunk).value))
+                    own = [[timed("own pairs", lambda w=w: np.asarray(mq.tuple_table([w, w], "epsilon", chunk_size=chunk).value)),
+                            timed("own triples", lambda w=w: np.asarray(mq.tuple_table([w, w, w], "epsilon",
+                                                                                        chunk_size=chunk).value))]
+                           for w in wss]
+                    single = [timed("single", lambda w=w: np.asarray(mq.single_table(w).value)) for w in wss]
+                    tables = timed("tables_from_arrays", lambda: mco.tables_from_arrays(
+                        single=single, own=own, true=true, valid=[s > 0 for s in single]))
+                    q = timed("plan_all", lambda: jax.block_until_ready(mco.plan_all(tables).quality))
+                    return q, tables
 
                 t0 = time.perf_counter()
                 _, tables = end_to_end()
                 t_e2e = time.perf_counter() - t0
                 rows.append(dict(what="end to end: true + all own tables (3 robots) + nine approaches", size=f"{G}^3",
-                                 dtype=dtype, figure=t_e2e, unit="s", note="4 triple + 3 pair + 3 single tables"))
+                                 dtype=dtype, figure=t_e2e, unit="s",
+                                 note=("true triple table + per robot an own triple table (symmetric: C(G+2, 3) sorted "
+                                       "triples), an own pair table and a single table; parts (s): "
+                                       + ", ".join(f"{k} {v:.2f}" for k, v in parts.items()))))
                 tp = timeit(lambda: jax.block_until_ready(mco.plan_all(tables).quality), repeat=3, warmup=1)
                 rows.append(dict(what="all nine approaches on the triple tables (plan_all)", size=f"{G}^3", dtype=dtype,
                                  figure=tp["best"] * 1e3, unit="ms"))

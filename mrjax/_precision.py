@@ -41,3 +41,19 @@ def float64_scope():
     from jax.experimental import enable_x64  # older JAX
 
     return enable_x64()
+
+
+def as_float64(tree):
+    """``tree`` (arrays, containers) with every floating leaf as a float64 array (call inside :func:`float64_scope`).
+
+    Conversions from float32 are exact; integer and bool leaves and static
+    fields are kept.
+    """
+    import jax.numpy as jnp
+    import numpy as np
+
+    def leaf(a):
+        a = np.asarray(a)
+        return jnp.asarray(a, jnp.float64) if np.issubdtype(a.dtype, np.floating) else jnp.asarray(a)
+
+    return jax.tree.map(leaf, tree)

@@ -185,3 +185,30 @@ def test_table_kernel_traces_once_per_shape(robots):
     mq.pair_table(wss[0], wss[1], chunk_size=CHUNK, torque_scale=0.3)
     mq.pair_table(wss[0], wss[1], chunk_size=CHUNK, torque_scale="own")
     assert TRACE_COUNT["epsilon_kernel"] == before
+
+
+def test_symmetric_own_tables_match_full_grid_and_qhull(robots):
+    """One grasp set for every robot (the own-embodiment tables): only the sorted combinations are searched."""
+    css, wss = robots
+    w = wss[0]
+    assert mq.sorted_combinations(6, 3).shape == (56, 3)
+    sym = mq.tuple_table([w, w, w], "epsilon", chunk_size=CHUNK)  # the same object: symmetric by default
+    full = mq.tuple_table([w, w, w], "epsilon", chunk_size=CHUNK, symmetric=False)
+    v = np.asarray(sym.value)
+    assert bool(np.all(sym.certified))
+    np.testing.assert_allclose(v, np.asarray(full.value), rtol=0, atol=1e-9)
+    np.testing.assert_array_equal(np.asarray(sym.force_closure), np.asarray(full.force_closure))
+    np.testing.assert_array_equal(np.asarray(sym.valid), np.asarray(full.valid))
+    for p in ((1, 0, 2), (2, 1, 0), (0, 2, 1)):
+        np.testing.assert_array_equal(v, v.transpose(p))  # mirrored: exactly symmetric
+    for idx in ((0, 0, 0), (5, 1, 1), (4, 2, 0), (3, 5, 1)):
+        ref = _qhull_eps(_combined([css[0]] * 3, idx))
+        assert abs(float(v[idx]) - ref) <= 1e-9, idx
+    task = mq.load_task("T3")
+    sq = mq.pair_table(w, w, task, signed=True, chunk_size=CHUNK, symmetric=True)
+    fq = mq.pair_table(w, w, task, signed=True, chunk_size=CHUNK, symmetric=False)
+    np.testing.assert_allclose(np.asarray(sq.value), np.asarray(fq.value), rtol=0, atol=1e-9)
+    with pytest.raises(InputError, match=r"symmetric=True: wrench_sets\[1\]"):
+        mq.pair_table(wss[0], wss[1], symmetric=True)
+    with pytest.raises(InputError, match="symmetric"):
+        mq.pair_table(w, w, symmetric="yes")

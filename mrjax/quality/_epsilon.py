@@ -37,7 +37,7 @@ from mrjax.quality._epa import (
     facet_plane,
     gather_vertices,
 )
-from mrjax._precision import float64_scope, full_precision
+from mrjax._precision import as_float64, float64_scope, full_precision
 
 NORMS = ("L1", "Linf", "Linf_sum")
 #: The eager API's first passes, each later one only on the problems the earlier left uncertified
@@ -288,6 +288,27 @@ def _run_chunks(w, mask, cidx, gv, *, n_contacts, norm, buffers, chunk, slots=0)
     return jax.tree.map(lambda *a: jnp.concatenate(a), *outs)
 
 
+def _recompute(r, w, mask, cidx, gv, *, passes, pick, chunk, **kw):
+    """Recompute, once per buffers of ``passes``, the problems ``pick(r, i)`` selects (flat indices); write them into ``r``.
+
+    The one retry loop of :func:`epsilon_info`: larger buffers for searches that
+    overflowed, Gram-Schmidt planes for those that lost precision with the
+    accelerators' cofactor planes, float64 passes for float32 input. An empty
+    selection ends the loop.
+    """
+    for i, buf in enumerate(passes):
+        bad = pick(r, i)
+        if bad.size == 0:
+            break
+        rr = _run_chunks(w[bad], mask[bad], cidx, gv, buffers=buf, chunk=chunk, **kw)
+        r = jax.tree.map(lambda a, b: a.at[bad].set(b), r, rr)
+    return r
+
+
+def _uncertified(r, i=0):
+    return np.flatnonzero(~np.asarray(r.certified))
+
+
 def _float64_retry(r, bad, w, mask, cidx, gv, *, passes, chunk, **kw):
     """Recompute problems ``bad`` (flat indices) of a lower-precision batch in float64 and write them into ``r``.
 
@@ -297,17 +318,10 @@ def _float64_retry(r, bad, w, mask, cidx, gv, *, passes, chunk, **kw):
     input dtype. Runs in a scoped float64 context; global config is untouched.
     """
     dtype = w.dtype
-    wb, mb = np.asarray(w)[bad].astype(np.float64), np.asarray(mask)[bad]
     with float64_scope():
-        g64 = None if gv is None else jnp.asarray(np.asarray(gv), jnp.float64)
-        rr = _run_chunks(jnp.asarray(wb), jnp.asarray(mb), cidx, g64, buffers=passes[0], chunk=chunk, **kw)
-        for buf in passes[1:]:
-            left = np.flatnonzero(~np.asarray(rr.certified))
-            if left.size == 0:
-                break
-            r2 = _run_chunks(jnp.asarray(wb[left]), jnp.asarray(mb[left]), cidx, g64, buffers=buf, chunk=chunk, **kw)
-            rr = jax.tree.map(lambda a, b: a.at[left].set(b), rr, r2)
-        rr = jax.tree.map(lambda a: np.asarray(a), rr)
+        w64, m64, g64, r64 = as_float64((w[bad], mask[bad], gv, jax.tree.map(lambda a: a[bad], r)))
+        r64 = _recompute(r64, w64, m64, cidx, g64, passes=passes, pick=_uncertified, chunk=chunk, **kw)
+        rr = jax.tree.map(lambda a: np.asarray(a), r64)
     rr = jax.tree.map(lambda a: a.astype(dtype) if np.issubdtype(a.dtype, np.floating) else a, rr)
     return jax.tree.map(lambda a, b: a.at[bad].set(jnp.asarray(b)), r, rr)
 
@@ -380,30 +394,26 @@ def epsilon_info(
         if int(slots) < 0:
             raise InputError(f"slots: expected an int >= 0, got {slots!r}")
         kw["slots"] = int(slots)
-        passes = ((buffers,) if buffers else FIRST_PASSES) + tuple(RETRY_BUFFERS)
-        first = passes[0]
+        first = buffers or FIRST_PASSES[0]
         r = _run_chunks(w, mask, cidx, gv, buffers=first, chunk=chunk, **kw)
-        for buf in passes[1:]:
-            # larger buffers for the searches that overflowed; those that lost precision go to float64 below
-            bad = np.flatnonzero(~np.asarray(r.certified) & ~np.asarray(r.lost_precision))
-            if bad.size == 0:
-                break
-            if buffers and not first.iter_cap and buf.fmax <= first.fmax and buf.hmax <= first.hmax:
-                continue  # no larger than the caller's first pass
-            rr = _run_chunks(w[bad], mask[bad], cidx, gv, buffers=buf, chunk=chunk, **kw)
-            r = jax.tree.map(lambda a, b: a.at[bad].set(b), r, rr)
-        bad = np.flatnonzero(~np.asarray(r.certified))
-        if bad.size and jax.default_backend() != "cpu":
-            # searches that lost precision with the accelerators' cofactor planes: Gram-Schmidt ones
-            for buf in robust(RETRY_BUFFERS):
-                rr = _run_chunks(w[bad], mask[bad], cidx, gv, buffers=buf, chunk=chunk, **kw)
-                r = jax.tree.map(lambda a, b: a.at[bad].set(b), r, rr)
-                bad = np.flatnonzero(~np.asarray(r.certified))
-                if bad.size == 0 or bool(np.all(np.asarray(r.lost_precision)[bad])):
-                    break
+        larger = (() if buffers else FIRST_PASSES[1:]) + tuple(RETRY_BUFFERS)
+        if buffers and not first.iter_cap:  # only buffers larger than the caller's first pass
+            larger = tuple(b for b in larger if b.fmax > first.fmax or b.hmax > first.hmax)
+        # larger buffers for the searches that overflowed; those that lost precision go further below
+        overflowed = lambda r, i: np.flatnonzero(~np.asarray(r.certified) & ~np.asarray(r.lost_precision))  # noqa: E731
+        r = _recompute(r, w, mask, cidx, gv, passes=larger, pick=overflowed, chunk=chunk, **kw)
+        if jax.default_backend() != "cpu":
+            # searches that lost precision with the accelerators' cofactor planes: Gram-Schmidt ones (the
+            # larger buffers only while some search still overflowed)
+            def gram_schmidt(r, i):
+                bad = _uncertified(r)
+                return bad if i == 0 or not np.all(np.asarray(r.lost_precision)[bad]) else bad[:0]
+
+            r = _recompute(r, w, mask, cidx, gv, passes=robust(RETRY_BUFFERS), pick=gram_schmidt, chunk=chunk, **kw)
+        bad = _uncertified(r)
         if bad.size and w.dtype.itemsize < 8:
             r = _float64_retry(r, bad, w, mask, cidx, gv, passes=robust(RETRY_BUFFERS), chunk=chunk, **kw)
-            bad = np.flatnonzero(~np.asarray(r.certified))
+            bad = _uncertified(r)
         if bad.size:
             why = "lost precision" if bool(np.any(np.asarray(r.lost_precision)[bad])) else "overflowed"
             raise NotCertifiedError(

@@ -20,6 +20,7 @@ Torque scale for a combination (``torque_scale=``):
 
 from __future__ import annotations
 
+import itertools
 import math
 from typing import Callable, Sequence
 
@@ -29,7 +30,7 @@ import numpy as np
 from jax import lax
 
 from mrjax._errors import InputError
-from mrjax._precision import float64_scope
+from mrjax._precision import as_float64, float64_scope
 from mrjax.quality._containers import WrenchSet
 from mrjax.quality._table import QualityTable
 
@@ -121,6 +122,7 @@ def combination_apply(
     torque_scale="combined",
     chunk_size: int = 16384,
     shard: bool = True,
+    combos=None,
 ):
     """Apply a single-problem ``kernel(w (W, 6), mask (W,), contact_index (W,), extra) -> pytree``
     to every combination of the robots' grasps (Cartesian product).
@@ -130,15 +132,20 @@ def combination_apply(
     shapes and chunk size) and, when several devices are present, sharded along
     the chunk's batch axis.
 
+    Args:
+        combos: optional ``(K, N)`` int grasp indices: evaluate these
+            combinations only (output leading axis ``(K,)``).
+
     Returns:
-        The kernel's output pytree with leading axes ``(G_1, ..., G_N)`` (NumPy).
+        The kernel's output pytree with leading axes ``(G_1, ..., G_N)`` (NumPy),
+        or ``(K,)`` with ``combos``.
     """
     ws_list = _as_list(wrench_sets)
     _check_torque_scale(torque_scale)
     if chunk_size < 1:
         raise InputError(f"chunk_size: expected a positive integer, got {chunk_size}")
     grid = tuple(int(ws.w.shape[0]) for ws in ws_list)
-    total = int(np.prod(grid))
+    total = int(np.prod(grid)) if combos is None else int(len(combos))
     if total == 0:
         raise InputError(f"wrench_sets: every robot needs at least one grasp, got grasp counts {grid}")
     mesh = _devices_mesh() if shard else None
@@ -152,8 +159,10 @@ def combination_apply(
     for start in range(0, total, chunk):
         flat = np.arange(start, start + chunk)
         flat = np.where(flat < total, flat, 0)
-        idx = [(flat // int(s)) % g for s, g in zip(strides, grid)]
-        idx = np.stack(idx, axis=0).astype(np.int32)
+        if combos is None:
+            idx = np.stack([(flat // int(s)) % g for s, g in zip(strides, grid)], axis=0).astype(np.int32)
+        else:
+            idx = np.ascontiguousarray(np.asarray(combos, np.int32)[flat].T)
         idx_dev = jnp.asarray(idx)
         if mesh is not None:
             idx_dev = jax.device_put(idx_dev, jax.sharding.NamedSharding(mesh, jax.sharding.PartitionSpec(None, "b")))
@@ -161,7 +170,33 @@ def combination_apply(
         n_valid = min(chunk, total - start)
         outs.append(jax.tree_util.tree_map(lambda a: np.asarray(a)[:n_valid], res))
     cat = jax.tree_util.tree_map(lambda *xs: np.concatenate(xs, axis=0), *outs)
+    if combos is not None:
+        return cat
     return jax.tree_util.tree_map(lambda a: a.reshape(grid + a.shape[1:]), cat)
+
+
+def sorted_combinations(n_grasps: int, n_robots: int) -> np.ndarray:
+    """``(K, N)`` every non-decreasing index tuple ``x_1 <= ... <= x_N`` of ``range(n_grasps)``, K = C(G+N-1, N).
+
+    The distinct combinations of a table whose robots all use the same grasp
+    set (the own-embodiment tables of Ch. 4.3): the union (3.21) and the common
+    torque scale (3.20) do not depend on the robots' order.
+
+    >>> sorted_combinations(3, 2).tolist()
+    [[0, 0], [0, 1], [0, 2], [1, 1], [1, 2], [2, 2]]
+    """
+    k = math.comb(n_grasps + n_robots - 1, n_robots)
+    flat = np.fromiter(itertools.chain.from_iterable(itertools.combinations_with_replacement(range(n_grasps), n_robots)),
+                       np.int32, count=k * n_robots)
+    return flat.reshape(k, n_robots)
+
+
+def _unfold(values: np.ndarray, combos: np.ndarray, grid: tuple) -> np.ndarray:
+    """Scatter per-combination ``values (K, ...)`` of :func:`sorted_combinations` into the full symmetric table."""
+    full = np.empty(grid + values.shape[1:], values.dtype)
+    for perm in set(itertools.permutations(range(combos.shape[1]))):
+        full[tuple(combos[:, list(perm)].T)] = values
+    return full
 
 
 _CHUNK_CACHE: dict = {}
@@ -289,7 +324,8 @@ def _kernel(kind: str, norm: str, n_contacts: int, buffers, signed: bool, slots=
     return k
 
 
-def _recompute_uncertified(out, ws_list, kind, norm, U, lam, signed, retries, retries64, chunk_size, slots=None):
+def _recompute_uncertified(out, ws_list, kind, norm, U, lam, signed, retries, retries64, chunk_size, slots=None,
+                           combos=None):
     """Recompute the cells a fixed-buffer kernel could not certify, with each of ``retries`` (buffers) in turn.
 
     Cells whose search overflowed get the larger buffers; float32 cells whose
@@ -303,27 +339,26 @@ def _recompute_uncertified(out, ws_list, kind, norm, U, lam, signed, retries, re
     bad = np.argwhere(~np.asarray(out["certified"]))
     if bad.size == 0 or (kind == "q" and signed):
         return out
-    bad = _retry_cells(out, bad, ws_list, kind, norm, U, lam, retries, chunk_size, slots)
+    bad = _retry_cells(out, bad, ws_list, kind, norm, U, lam, retries, chunk_size, slots, combos=combos)
     if bad.size and jax.default_backend() != "cpu":
         # searches that lost precision with the accelerators' cofactor planes: Gram-Schmidt ones
-        bad = _retry_cells(out, bad, ws_list, kind, norm, U, lam, robust(retries64), chunk_size, slots, all_cells=True)
+        bad = _retry_cells(out, bad, ws_list, kind, norm, U, lam, robust(retries64), chunk_size, slots, all_cells=True,
+                           combos=combos)
     if bad.size and ws_list[0].w.dtype.itemsize < 8:
         # float32 searches that lost precision (see mrjax.quality._epa): the same cells in float64
         with float64_scope():
-            f64 = lambda a: jnp.asarray(np.asarray(a), jnp.float64)  # noqa: E731
-            ws64 = [WrenchSet(w=f64(ws.w), mask=jnp.asarray(ws.mask), contact_index=jnp.asarray(ws.contact_index),
-                              torque_scale=f64(ws.torque_scale), n_contacts=ws.n_contacts) for ws in ws_list]
-            lam64 = (jnp.asarray(lam[0]), f64(lam[1]))
-            U64 = None if U is None else f64(U)
-            _retry_cells(out, bad, ws64, kind, norm, U64, lam64, robust(retries64), chunk_size, slots, all_cells=True)
+            ws64, U64, lam64 = as_float64((list(ws_list), U, lam))
+            _retry_cells(out, bad, ws64, kind, norm, U64, lam64, robust(retries64), chunk_size, slots, all_cells=True,
+                         combos=combos)
     return out
 
 
-def _retry_cells(out, bad, ws_list, kind, norm, U, lam, retries, chunk_size, slots, all_cells=False):
+def _retry_cells(out, bad, ws_list, kind, norm, U, lam, retries, chunk_size, slots, all_cells=False, combos=None):
     """Recompute cells ``bad`` (rows of indices) with each of ``retries`` in turn, in place; the cells still uncertified.
 
     Unless ``all_cells``, cells whose search lost precision are left as they are
-    (larger buffers cannot help them).
+    (larger buffers cannot help them). With ``combos`` (``(K, N)``), ``out`` is
+    per combination and ``bad`` holds ``(n, 1)`` rows into it.
     """
     n_contacts = sum(int(ws.n_contacts) for ws in ws_list)
     for buf in retries:
@@ -337,7 +372,8 @@ def _retry_cells(out, bad, ws_list, kind, norm, U, lam, retries, chunk_size, slo
             part = todo[s : s + chunk_size]
             n = len(part)
             size = min(chunk_size, max(8, 1 << (n - 1).bit_length()))
-            padded = np.concatenate([part, np.repeat(part[:1], size - n, axis=0)]) if size > n else part
+            gidx = part if combos is None else combos[part[:, 0]]
+            padded = np.concatenate([gidx, np.repeat(gidx[:1], size - n, axis=0)]) if size > n else gidx
             res = fn(tuple(ws_list), jnp.asarray(padded.T, jnp.int32), U, lam)
             v, fc, cert, lost = (np.asarray(res[key])[:n] for key in ("value", "force_closure", "certified", "lost"))
             cells = tuple(part[cert].T)
@@ -350,6 +386,26 @@ def _retry_cells(out, bad, ws_list, kind, norm, U, lam, retries, chunk_size, slo
         keep[np.flatnonzero(sel)[cert_all]] = False
         bad = bad[keep]
     return bad
+
+
+def _symmetric(ws_list, symmetric) -> bool:
+    """Whether :func:`tuple_table` may compute the sorted combinations only (see its ``symmetric``)."""
+    if symmetric is None:
+        return len(ws_list) > 1 and all(ws is ws_list[0] for ws in ws_list)
+    if not isinstance(symmetric, (bool, np.bool_)):
+        raise InputError(f"symmetric: expected None, True or False, got {symmetric!r}")
+    if not symmetric or len(ws_list) < 2:
+        return False
+    a = ws_list[0]
+    for i, b in enumerate(ws_list[1:], 1):
+        same = (a.w.shape == b.w.shape and int(a.n_contacts) == int(b.n_contacts)
+                and all(np.array_equal(np.asarray(x), np.asarray(y)) for x, y in
+                        ((a.w, b.w), (a.mask, b.mask), (a.contact_index, b.contact_index),
+                         (a.torque_scale, b.torque_scale))))
+        if not same:
+            raise InputError(f"symmetric=True: wrench_sets[{i}] differs from wrench_sets[0] (expected the same grasp "
+                             "set for every robot)")
+    return True
 
 
 def _single_fc(ws: WrenchSet, chunk_size: int) -> np.ndarray:
@@ -368,6 +424,7 @@ def tuple_table(
     buffers=None,
     shard: bool = True,
     slots=None,
+    symmetric=None,
 ) -> QualityTable:
     """Cooperative quality of every N-tuple of the robots' grasps (3.21)-(3.23).
 
@@ -402,6 +459,13 @@ def tuple_table(
             one search after the other on a CPU (each stops at its own step
             count; compared with both in ``python -m benchmarks tables``), the
             lock-step vmap elsewhere.
+        symmetric: every robot uses the same grasp set (the own-embodiment
+            tables of Ch. 4.3): the metric does not depend on the robots'
+            order, so only the ``C(G+N-1, N)`` sorted combinations are computed
+            (:func:`sorted_combinations`; 171,700 of 10^6 for G = 100, N = 3)
+            and mirrored — the table is exactly symmetric. Default ``None``:
+            when every entry of ``wrench_sets`` is the same object. ``True``
+            requires identical wrench sets (checked).
 
     Returns:
         ``QualityTable`` of shape ``(G_1, ..., G_N)``.
@@ -430,10 +494,15 @@ def tuple_table(
         retries64 = tuple(RETRY_BUFFERS)
     n_contacts = sum(int(ws.n_contacts) for ws in ws_list)
     kern = _kernel(kind, norm, n_contacts, buffers, signed, slots)
-    out = combination_apply(kern, ws_list, U, torque_scale=torque_scale, chunk_size=chunk_size, shard=shard)
+    combos = sorted_combinations(int(ws_list[0].w.shape[0]), len(ws_list)) if _symmetric(ws_list, symmetric) else None
+    out = combination_apply(kern, ws_list, U, torque_scale=torque_scale, chunk_size=chunk_size, shard=shard,
+                            combos=combos)
     out = {k: np.array(v) for k, v in out.items()}
     out = _recompute_uncertified(out, ws_list, kind, norm, U, _lam_args(torque_scale, dtype), signed, retries, retries64,
-                                 chunk_size, slots)
+                                 chunk_size, slots, combos=combos)
+    if combos is not None:
+        grid = (int(ws_list[0].w.shape[0]),) * len(ws_list)
+        out = {k: _unfold(v, combos, grid) for k, v in out.items()}
     if not out["certified"].all():
         import warnings
 
@@ -444,8 +513,11 @@ def tuple_table(
             stacklevel=2,
         )
     valid = np.ones(out["value"].shape, dtype=bool)
+    fcs: dict = {}
     for r, ws in enumerate(ws_list):
-        fc_r = _single_fc(ws, chunk_size)
+        if id(ws) not in fcs:
+            fcs[id(ws)] = _single_fc(ws, chunk_size)
+        fc_r = fcs[id(ws)]
         shape = [1] * len(ws_list)
         shape[r] = -1
         valid &= fc_r.reshape(shape)
