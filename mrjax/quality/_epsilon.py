@@ -51,6 +51,10 @@ FIRST_PASSES = (
 )
 #: Then DEFAULT_BUFFERS, 2x and 4x larger ones, without a cap.
 RETRY_BUFFERS = (DEFAULT_BUFFERS, DEFAULT_BUFFERS.scaled(2), DEFAULT_BUFFERS.scaled(4))
+#: Smallest batch of a search on an accelerator (recomputes of a few problems are padded to it): a lock-step
+#: batch of 4,096 costs about what one of 8 does there, and few distinct sizes mean few compilations (several
+#: seconds each, measured in the H100 end-to-end run).
+MIN_ACCEL_BATCH = 4096
 #: Horizon tiers of searches run one after the other (a sequential map; see :class:`Buffers`).
 SEQUENTIAL_TIERS = (32, 64)
 
@@ -267,6 +271,13 @@ def _warn_uncertified(all_ok):
         )
 
 
+def padded_size(n: int, cap: int) -> int:
+    """Batch size a recompute of ``n`` problems is padded to (at most ``cap``): a power of two, at least 8 on a
+    CPU and :data:`MIN_ACCEL_BATCH` on accelerators (few compiled shapes)."""
+    lo = 8 if jax.default_backend() == "cpu" else MIN_ACCEL_BATCH
+    return min(int(cap), max(lo, 1 << (int(n) - 1).bit_length()))
+
+
 def _run_chunks(w, mask, cidx, gv, *, n_contacts, norm, buffers, chunk, slots=0):
     B = w.shape[0]
     outs = []
@@ -278,7 +289,7 @@ def _run_chunks(w, mask, cidx, gv, *, n_contacts, norm, buffers, chunk, slots=0)
         if jax.default_backend() == "cpu" or B > chunk:
             size = chunk
         else:
-            size = max(8, 1 << (n - 1).bit_length())
+            size = padded_size(n, chunk)
         if n < size:  # pad with empty (all-masked) problems: they stop at once
             wb = jnp.concatenate([wb, jnp.zeros((size - n,) + wb.shape[1:], wb.dtype)])
             mb = jnp.concatenate([mb, jnp.zeros((size - n,) + mb.shape[1:], bool)])

@@ -360,6 +360,8 @@ def _retry_cells(out, bad, ws_list, kind, norm, U, lam, retries, chunk_size, slo
     (larger buffers cannot help them). With ``combos`` (``(K, N)``), ``out`` is
     per combination and ``bad`` holds ``(n, 1)`` rows into it.
     """
+    from mrjax.quality._epsilon import padded_size
+
     n_contacts = sum(int(ws.n_contacts) for ws in ws_list)
     for buf in retries:
         sel = np.ones(len(bad), bool) if all_cells else ~out["lost"][tuple(bad.T)]
@@ -371,7 +373,7 @@ def _retry_cells(out, bad, ws_list, kind, norm, U, lam, retries, chunk_size, slo
         for s in range(0, len(todo), chunk_size):
             part = todo[s : s + chunk_size]
             n = len(part)
-            size = min(chunk_size, max(8, 1 << (n - 1).bit_length()))
+            size = padded_size(n, chunk_size)
             gidx = part if combos is None else combos[part[:, 0]]
             padded = np.concatenate([gidx, np.repeat(gidx[:1], size - n, axis=0)]) if size > n else gidx
             res = fn(tuple(ws_list), jnp.asarray(padded.T, jnp.int32), U, lam)
