@@ -225,3 +225,27 @@ def test_dual_chain_inactive_and_stop_on_infeasible():
     # the primal solver's skip switch
     skipped = solve_lp(c, A2, B[:, 0], active=False)
     assert int(skipped.status) == LP_SKIPPED and int(skipped.iterations) == 0
+
+
+def test_dual_chain_queue_onehot_indexing_is_exact():
+    """The work queue with masked-sum indexing (onehot) follows exactly the gather path's pivots and values."""
+    from mrjax.quality._lp import solve_lp_dual_chain_queue
+
+    rng = np.random.default_rng(11)
+    N, m, n, R = 64, 6, 30, 5
+    A = rng.normal(size=(N, m, n))
+    A[:8] = rng.integers(-2, 3, size=(8, m, n)).astype(float)  # degenerate integer data
+    A[8:16, -1] = A[8:16, 0] + A[8:16, 1]  # redundant rows
+    c = rng.random((N, n)) * (rng.random((N, n)) < 0.8)
+    B = np.einsum("bij,brj->bir", A, rng.random((N, R, n)) * (rng.random((N, R, n)) < 0.2))
+    B[::5, :, 2] = rng.normal(size=(len(B[::5]), m)) * 3.0  # some infeasible right-hand sides
+    mask = rng.random((N, n)) > 0.2
+    c, A, B, mask = (jnp.asarray(x) for x in (c, A, B, mask))
+    problem = lambda i: (c[i], A[i], B[i], mask[i])  # noqa: E731
+    ref = jax.jit(lambda: solve_lp_dual_chain_queue(problem, N, slots=16))()
+    one = jax.jit(lambda: solve_lp_dual_chain_queue(problem, N, slots=16, onehot=True))()
+    np.testing.assert_array_equal(np.asarray(one.status), np.asarray(ref.status))
+    np.testing.assert_array_equal(np.asarray(one.basis), np.asarray(ref.basis))
+    np.testing.assert_array_equal(np.asarray(one.iterations), np.asarray(ref.iterations))
+    np.testing.assert_array_equal(np.asarray(one.objective), np.asarray(ref.objective))
+    assert {LP_OPTIMAL, LP_INFEASIBLE} <= set(np.asarray(ref.status).ravel().tolist())

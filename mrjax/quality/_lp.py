@@ -134,11 +134,14 @@ def lp_tolerances(A, b, c) -> LPTolerances:
     )
 
 
-def _pivot(T, r, j):
-    """Gauss-Jordan pivot of tableau ``T`` on entry (r, j), safe at a zero pivot."""
-    col = T[:, j]
-    p = col[r]
-    prow = T[r] / jnp.where(p == 0, 1.0, p)
+def _pivot(T, r, j, pick=None):
+    """Gauss-Jordan pivot of tableau ``T`` on entry (r, j), safe at a zero pivot (``pick(x, i, axis)``: how to index)."""
+    if pick is None:
+        col, p, prow = T[:, j], T[r, j], T[r]
+    else:
+        col = pick(T, j, 1)
+        p, prow = pick(col, r, 0), pick(T, r, 0)
+    prow = prow / jnp.where(p == 0, 1.0, p)
     T = T - col[:, None] * prow[None, :]
     return jnp.where((jnp.arange(T.shape[0]) == r)[:, None], prow[None, :], T)
 
@@ -450,6 +453,7 @@ class _ChainStatic(NamedTuple):
     degenerate_switch: int
     stop_on_infeasible: bool
     dynamic_order: bool
+    onehot: bool = False  # select rows / columns by masked sums instead of gathers (candidate for accelerators)
 
 
 def _chain_shape(c, A, B, max_iter):
@@ -513,7 +517,12 @@ def _chain_step(consts: _ChainConsts, s: _ChainState, st: _ChainStatic) -> _Chai
     col_mask, tol, tol_h = consts.col_mask, consts.tol, consts.tol_h
     T, basis, k, itk, ndeg, redundant = s.T, s.basis, s.k, s.itk, s.ndeg, s.redundant
     rows = jnp.arange(m)
-    v = jnp.take(T[:m, n:], k, axis=1)
+    if st.onehot:
+        pick = lambda x, i, axis: jnp.sum(jnp.where(  # noqa: E731
+            jnp.expand_dims(jnp.arange(x.shape[axis]) == i, tuple(a for a in range(x.ndim) if a != axis)), x, 0), axis=axis)
+    else:
+        pick = lambda x, i, axis: jnp.take(x, i, axis=axis)  # noqa: E731
+    v = pick(T[:m, n:], k, 1)
     art = basis >= n
     free = art & ~redundant
     any_free = jnp.any(free)
@@ -528,8 +537,8 @@ def _chain_step(consts: _ChainConsts, s: _ChainState, st: _ChainStatic) -> _Chai
     has_row = any_free | jnp.any(neg)
     # a redundant row (free artificial stuck at 0) with a non-zero value: infeasible for this b_k
     bad_redundant = jnp.any(redundant & (jnp.abs(v) > tol.feas))
-    row = T[r, :n]
-    vr = v[r]
+    row = pick(T[:m, :n], r, 0)
+    vr = pick(v, r, 0)
     pos_ok = col_mask & (row > tol.pivot)
     neg_ok = col_mask & (row < -tol.pivot)
     # direction: the leaving variable moves towards 0 with the dual objective non-decreasing
@@ -552,7 +561,7 @@ def _chain_step(consts: _ChainConsts, s: _ChainState, st: _ChainStatic) -> _Chai
     infeasible_k = bad_redundant | (has_row & ~has_col & ~newly_redundant)
     limit_k = itk >= st.max_iter
     do = has_row & has_col & ~bad_redundant & ~limit_k
-    T = jnp.where(do, _pivot(T, r, j), T)
+    T = jnp.where(do, _pivot(T, r, j, pick if st.onehot else None), T)
     basis = jnp.where(do & (rows == r), j.astype(basis.dtype), basis)
     redundant = redundant | (newly_redundant & (rows == r))
 
@@ -560,7 +569,7 @@ def _chain_step(consts: _ChainConsts, s: _ChainState, st: _ChainStatic) -> _Chai
     stat = jnp.where(optimal_k, LP_OPTIMAL, jnp.where(infeasible_k, LP_INFEASIBLE, LP_ITERATION_LIMIT)).astype(jnp.int32)
     here = finish & (jnp.arange(R) == k)
     status = jnp.where(here, stat, s.status)
-    zk = -jnp.take(T[m, n:], k)
+    zk = -pick(T[m, n:], k, 0)
     obj = jnp.where(here, jnp.where(optimal_k, zk, jnp.where(infeasible_k, jnp.inf, 0.0)), s.obj)
     bases = jnp.where(here[:, None], basis[None, :], s.bases)
     stop = (infeasible_k & st.stop_on_infeasible) | (limit_k & ~optimal_k)
@@ -598,6 +607,7 @@ def solve_lp_dual_chain_queue(
     degenerate_switch: int = 8,
     stop_on_infeasible: bool = False,
     dynamic_order: bool = True,
+    onehot: bool = False,
 ) -> DualChainSolution:
     """:func:`solve_lp_dual_chain` for ``n_problems`` problems through a work queue of ``slots`` lanes.
 
@@ -619,12 +629,15 @@ def solve_lp_dual_chain_queue(
         period: static pivots between refills.
         max_iter, degenerate_switch, stop_on_infeasible, dynamic_order: as in
             :func:`solve_lp_dual_chain`.
+        onehot: static; take the pivot row, column and right-hand side by
+            masked sums (elementwise) instead of gathers: the same pivots and
+            values (exact), compared in ``python -m benchmarks qdparts``.
 
     Returns:
         :class:`DualChainSolution` with a leading axis of ``n_problems``.
     """
     c0, A0, B0, _ = problem(jnp.int32(0))
-    st = _ChainStatic(*_chain_shape(c0, A0, B0, max_iter), degenerate_switch, stop_on_infeasible, dynamic_order)
+    st = _ChainStatic(*_chain_shape(c0, A0, B0, max_iter), degenerate_switch, stop_on_infeasible, dynamic_order, onehot)
 
     def load(i, valid):
         c, A, B, cm = problem(i)

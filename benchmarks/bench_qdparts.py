@@ -1,0 +1,88 @@
+"""Where the signed Q-distance spends its time (a profile for the GPU target of issue 2: >= 10^6 pairs/s).
+
+The bench_qdistance workload (48-wrench pair sets, the 12-vertex Q) is run
+through the library's path in parts, each jitted alone over the same batch:
+the gauge chain (12 warm-started dual-simplex LPs per set, through the work
+queue), the d+ LP (sets that are not force closure), the verification of
+every optimal basis from the original data, and the differentiable values
+from the bases. The gauge chain is also run with the pivot row, column and
+right-hand side taken by masked sums instead of gathers (``onehot``; the
+same pivots, checked). Parts are timed in isolation, so their sum need not
+equal the whole; the ratio column is part / whole.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from benchmarks._harness import timeit
+from benchmarks.bench_qdistance import _wrench_sets
+
+
+def run(quick: bool) -> dict:
+    import jax
+    import jax.numpy as jnp
+
+    from mrjax.quality._lp import LP_OPTIMAL, solve_lp_dual_chain_queue
+    from mrjax.quality._qdistance import _chain_data, _chain_finish, _evaluate, default_slots, q_distance_info
+    from mrjax.quality._tasks import cross_polytope
+
+    on_gpu = jax.default_backend() != "cpu"
+    N = 512 if quick else (262144 if on_gpu else 4096)
+    slots = min(default_slots(), N)
+    w_np = _wrench_sets(np.random.default_rng(0), N)
+    U_np = 0.5 * np.asarray(cross_polytope(1.0))
+    rows, notes = [], []
+    for dtype in ("float32", "float64"):
+        with jax.enable_x64(dtype == "float64"):
+            w = jnp.asarray(w_np, dtype)
+            U = jnp.asarray(U_np, dtype)
+            mask = jnp.ones(w.shape[:2], bool)
+
+            def gauge(w, onehot=False):
+                return solve_lp_dual_chain_queue(lambda i: _chain_data(w[i], mask[i], U)[0], N, slots=slots,
+                                                 stop_on_infeasible=True, onehot=onehot)
+
+            def dplus(w, fc):
+                return solve_lp_dual_chain_queue(lambda i: _chain_data(w[i], mask[i], U)[1], N, ~fc, slots=slots)
+
+            g_fn = jax.jit(gauge)
+            g1_fn = jax.jit(lambda w: gauge(w, True))
+            sol_g = g_fn(w)
+            fc = jnp.all(sol_g.status == LP_OPTIMAL, axis=-1)
+            p_fn = jax.jit(dplus)
+            sol_p = p_fn(w, fc)
+            fin_fn = jax.jit(jax.vmap(lambda a, m, sg, sp: _chain_finish(a, m, U, sg, sp)))
+            sv = fin_fn(w, mask, sol_g, sol_p)
+            ev_fn = jax.jit(jax.vmap(lambda a, m, s: _evaluate(a, m, U, s)))
+            sol_g1 = g1_fn(w)
+            same = bool(jnp.all(sol_g1.basis == sol_g.basis)) and bool(
+                jnp.all(jnp.where(jnp.isfinite(sol_g.objective), sol_g1.objective == sol_g.objective, True)))
+            notes.append(f"{dtype}: onehot gauge chain gives the same bases and objectives: {same}; "
+                         f"force closure {float(jnp.mean(fc)):.0%}; pivots per set mean "
+                         f"{float(jnp.mean(sol_g.iterations + sol_p.iterations)):.1f}")
+            parts = {
+                "whole signed Q-distance (q_distance_info)": lambda: q_distance_info(w, U, validate=False).q,
+                f"gauge chain, work queue of {slots} lanes": lambda: g_fn(w).objective,
+                f"gauge chain, pivot row/column by masked sums (onehot; candidate)": lambda: g1_fn(w).objective,
+                "d+ LP (sets not force closure)": lambda: p_fn(w, fc).objective,
+                "basis verification (_chain_finish)": lambda: fin_fn(w, mask, sol_g, sol_p).certified,
+                "values from the bases (_evaluate)": lambda: ev_fn(w, mask, sv).q,
+            }
+            whole = None
+            for label, fn in parts.items():
+                t = timeit(lambda fn=fn: jax.block_until_ready(fn()), repeat=3, warmup=1)["best"]
+                row = dict(what=f"signed Q-distance, {label}", size=f"{N} sets x 48 wrenches, K = 12", dtype=dtype,
+                           figure=t * 1e3, unit="ms")
+                if whole is None:
+                    whole = t
+                    row["pairs_per_s"] = N / t
+                else:
+                    row.update(baseline=f"whole {whole * 1e3:.3g} ms", ratio=t / whole)
+                rows.append(row)
+    return {"title": "Signed Q-distance: the whole and its parts", "rows": rows,
+            "notes": __doc__.split("\n\n")[1].replace("\n", " ") + " " + "; ".join(notes)}
+
+
+if __name__ == "__main__":
+    print(run(quick=True))
