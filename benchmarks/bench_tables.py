@@ -56,6 +56,19 @@ def _pair_schedules(rng, G, chunk):
             out[i]["baseline"] = out[i + 1]["figure"]
             out[i]["ratio"] = out[i + 1]["figure"] / out[i]["figure"]
         out[0]["max_abs_diff"] = float(max(np.max(np.abs(vals[None] - vals[k])) for k in (32, 0)))
+        # an own-embodiment table (one grasp set for both robots): the sorted pairs only, mirrored, vs the full grid
+        w = wss[0]
+        sym = {}
+        for label, flag in (("symmetric (sorted pairs, mirrored; default)", True), ("full grid", False)):
+            def g(flag=flag):
+                return jax.block_until_ready(mq.pair_table(w, w, chunk_size=chunk, shard=False, symmetric=flag).value)
+
+            sym[flag] = np.asarray(g())
+            t = timeit(g, repeat=2, warmup=0)
+            out.append(dict(what=f"own-embodiment pair table, {label}", size=f"{G}^2 = {G * G} pairs x 48 wrenches",
+                            dtype="float64", figure=t["best"], unit="s"))
+        out[-2].update(baseline=out[-1]["figure"], ratio=out[-1]["figure"] / out[-2]["figure"],
+                       max_abs_diff=float(np.max(np.abs(sym[True] - sym[False]))))
         return out
     finally:
         jax.config.update("jax_enable_x64", old)
