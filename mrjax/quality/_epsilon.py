@@ -51,9 +51,9 @@ FIRST_PASSES = (
 )
 #: Then DEFAULT_BUFFERS, 2x and 4x larger ones, without a cap.
 RETRY_BUFFERS = (DEFAULT_BUFFERS, DEFAULT_BUFFERS.scaled(2), DEFAULT_BUFFERS.scaled(4))
-#: Smallest batch of a search on an accelerator (recomputes of a few problems are padded to it): a lock-step
-#: batch of 4,096 costs about what one of 8 does there, and few distinct sizes mean few compilations (several
-#: seconds each, measured in the H100 end-to-end run).
+#: Smallest batch of a search on an accelerator (recomputes of a few problems are padded to it): fewer distinct
+#: sizes mean fewer compilations; a lock-step batch this small is expected to cost about as much as one of 8 on a
+#: GPU (not measured yet: the H100 end-to-end run spent ~14 s outside its tables, unattributed).
 MIN_ACCEL_BATCH = 4096
 #: Horizon tiers of searches run one after the other (a sequential map; see :class:`Buffers`).
 SEQUENTIAL_TIERS = (32, 64)

@@ -194,7 +194,7 @@ def sorted_combinations(n_grasps: int, n_robots: int) -> np.ndarray:
 def _unfold(values: np.ndarray, combos: np.ndarray, grid: tuple) -> np.ndarray:
     """Scatter per-combination ``values (K, ...)`` of :func:`sorted_combinations` into the full symmetric table."""
     full = np.empty(grid + values.shape[1:], values.dtype)
-    for perm in set(itertools.permutations(range(combos.shape[1]))):
+    for perm in itertools.permutations(range(combos.shape[1])):
         full[tuple(combos[:, list(perm)].T)] = values
     return full
 
@@ -332,7 +332,7 @@ def _recompute_uncertified(out, ws_list, kind, norm, U, lam, signed, retries, re
     search lost precision (see :mod:`mrjax.quality._epa`) are recomputed in
     float64 with ``retries64``. Reuses the cached chunk evaluator of
     :func:`_chunk_fn` on the listed cells only, ``chunk_size`` at a time,
-    padded to a power of two (few compiled shapes).
+    padded by :func:`mrjax.quality._epsilon.padded_size` (few compiled shapes).
     """
     from mrjax.quality._epsilon import robust
 
