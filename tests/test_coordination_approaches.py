@@ -102,7 +102,10 @@ def ref_plan(T, name, ps, err, w):
             zhat = []
             for j in range(k):
                 s = ref_score(kind, single, own, zhat, ps)
-                zhat.append(ref_first_best(s, [x for x in range(g) if ref_exists(own_mask, zhat, x)]))
+                z = ref_first_best(s, [x for x in range(g) if ref_exists(own_mask, zhat, x)])
+                # no own-feasible prediction at all: the predecessor is modelled by hypothesis 0, as the
+                # library's clamped index does (its choice then falls back to the true-feasible set)
+                zhat.append(0 if z is None else z)
             if k > 0:
                 both = [x for x in true_c if ref_exists(own_mask, zhat, x)]
                 cands = both if both else true_c
