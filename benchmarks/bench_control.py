@@ -41,6 +41,56 @@ def _step_samples(fn, args_list, n):
     return out
 
 
+def _latency(n_calls: int) -> dict:
+    """p50/p90/p99 (us) of one controller step: jit, AOT, AOT with the low-latency options; and a no-op."""
+    from mrjax import control as mc
+    from mrjax import hw
+
+    case = _case()
+    sysm, params = case.system, case.params
+    ref = case.reference_at(0)
+    rng = np.random.default_rng(0)
+    qs = [jnp.asarray(np.asarray(case.q0) + 0.05 * rng.standard_normal(13), case.q0.dtype) for _ in range(16)]
+    fn = lambda q, r: mc.step(params, mc.ControlState(q), r, system=sysm)[0]  # noqa: E731
+    step = jax.jit(fn)
+    args = [(q, ref) for q in qs]
+    out = {}
+    for key, f in (("jit", step), ("aot", step.lower(qs[0], ref).compile()), ("aot_ll", hw.compile_low_latency(fn, qs[0], ref))):
+        jax.block_until_ready(f(qs[0], ref))
+        s = _step_samples(f, args, n_calls)
+        out[key] = percentiles(s * 1e6, ps=(50, 90, 99))
+        if key == "jit":
+            out["_s_ctrl"] = s
+    noop = jax.jit(lambda q: q + 1).lower(qs[0]).compile()
+    out["noop"] = percentiles(_step_samples(noop, [(q,) for q in qs], n_calls) * 1e6, ps=(50, 90, 99))
+    return out
+
+
+def _latency_child(n_calls: int):
+    """:func:`_latency` in a fresh CPU process with synchronous dispatch (same cores); None if it failed."""
+    import json
+    import os
+    import subprocess
+    import sys
+
+    env = dict(os.environ, JAX_CPU_ENABLE_ASYNC_DISPATCH="false", JAX_PLATFORMS="cpu")
+    if jax.config.values.get("jax_enable_x64"):
+        env["JAX_ENABLE_X64"] = "1"
+    code = f"import json; from benchmarks.bench_control import _latency; r = _latency({n_calls}); r.pop('_s_ctrl'); print('JSON' + json.dumps(r))"
+    try:
+        p = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=900)
+        line = [x for x in p.stdout.splitlines() if x.startswith("JSON")]
+        if p.returncode != 0 or not line:
+            raise RuntimeError(p.stderr.strip().splitlines()[-1] if p.stderr.strip() else f"rc {p.returncode}")
+        return json.loads(line[-1][4:])
+    except Exception as e:  # noqa: BLE001
+        _latency_child.error = f"{type(e).__name__}: {e}"
+        return None
+
+
+_latency_child.error = ""
+
+
 def run(quick: bool) -> dict:
     from mrjax import control as mc
     from mrjax import kinematics as mk
@@ -65,10 +115,10 @@ def run(quick: bool) -> dict:
         t0 = time.perf_counter()
         step(qs[0], ref).block_until_ready()
         t_compile = time.perf_counter() - t0
-        s_ctrl = _step_samples(step, [(q, ref) for q in qs], n_calls)
-        # ahead-of-time compiled executable (what a fixed-rate loop should hold): less dispatch overhead
-        step_aot = step.lower(qs[0], ref).compile()
-        s_aot = _step_samples(step_aot, [(q, ref) for q in qs], n_calls)
+        lat = _latency(n_calls)
+        s_ctrl = lat.pop("_s_ctrl")
+        # the same three in a fresh process that runs CPU computations on the calling thread
+        lat_sync = _latency_child(n_calls)
 
         # QP differential IK with the same tasks
         import quadprog
@@ -107,25 +157,29 @@ def run(quick: bool) -> dict:
         # agreement of the two on a state with no active limit (informative only)
         diff = float(np.abs(qp_step(qs[0]) - np.asarray(step(qs[0], ref))).max())
 
-        # the floor of this machine: a jitted call that does nothing (dispatch + OS jitter)
-        noop = jax.jit(lambda q: q + 1).lower(qs[0]).compile()
-        s_noop = _step_samples(noop, [(q,) for q in qs], n_calls)
+        pq = percentiles(s_qp * 1e6, ps=(50, 90, 99))
         rt = _step_samples.last
-        pc, pq = percentiles(s_ctrl * 1e6), percentiles(s_qp * 1e6)
-        rows.append(dict(what="controller step (8.6), jit, CPU", size="13 DoF, batch 1", dtype=dtype, figure=pc["p50"], unit="us p50", baseline=pq["p50"], ratio=pq["p50"] / pc["p50"]))
-        rows.append(dict(what="controller step (8.6), jit, CPU", size="13 DoF, batch 1", dtype=dtype, figure=pc["p99"], unit="us p99 (target <= 100)", baseline=pq["p99"], ratio=pq["p99"] / pc["p99"]))
-        pa = percentiles(s_aot * 1e6)
-        rows.append(dict(what="controller step (8.6), AOT-compiled executable, CPU", size="13 DoF, batch 1", dtype=dtype, figure=pa["p50"], unit="us p50", baseline=pq["p50"], ratio=pq["p50"] / pa["p50"]))
-        rows.append(dict(what="controller step (8.6), AOT-compiled executable, CPU", size="13 DoF, batch 1", dtype=dtype, figure=pa["p99"], unit="us p99 (target <= 100)", baseline=pq["p99"], ratio=pq["p99"] / pa["p99"]))
-        pn = percentiles(s_noop * 1e6, ps=(50, 90, 99))
-        p90 = percentiles(s_aot * 1e6, ps=(90,))["p90"]
-        rows.append(dict(what="floor: a jitted no-op (q + 1), AOT, CPU", size="13", dtype=dtype, figure=pn["p99"],
-                         unit="us p99", p50=pn["p50"], p90=pn["p90"]))
-        rows.append(dict(what="controller step (8.6), AOT-compiled executable, CPU", size="13 DoF, batch 1", dtype=dtype,
-                         figure=p90, unit="us p90"))
+        size = "13 DoF, batch 1"
+        for dispatch, L in (("async dispatch (JAX default)", lat), ("synchronous dispatch", lat_sync)):
+            if L is None:
+                continue
+            for key, label in (("jit", "jit"), ("aot", "AOT-compiled executable"), ("aot_ll", "AOT, low-latency CPU options")):
+                pc = L[key]
+                for pk, unit in (("p50", "us p50"), ("p90", "us p90"), ("p99", "us p99 (target <= 100)")):
+                    if pk == "p90" and key != "aot_ll":
+                        continue
+                    rows.append(dict(what=f"controller step (8.6), {label}, CPU, {dispatch}", size=size, dtype=dtype,
+                                     figure=pc[pk], unit=unit, baseline=pq[pk], ratio=pq[pk] / pc[pk]))
+            pn = L["noop"]
+            rows.append(dict(what=f"floor: a jitted no-op (q + 1), AOT, CPU, {dispatch}", size="13", dtype=dtype,
+                             figure=pn["p99"], unit="us p99", p50=pn["p50"], p90=pn["p90"]))
         notes.append(
             f"latency samples: {n_calls} calls each, gc off; SCHED_FIFO {'on' if rt['sched_fifo'] else 'off'}"
-            f"{' (' + rt['sched_error'] + ')' if rt['sched_error'] else ''}; process cores {rt['cpus']}."
+            f"{' (' + rt['sched_error'] + ')' if rt['sched_error'] else ''}; process cores {rt['cpus']}. "
+            "Synchronous dispatch = a child process started with JAX_CPU_ENABLE_ASYNC_DISPATCH=false "
+            "(mrjax.hw.use_synchronous_cpu_dispatch); low-latency options = mrjax.hw.LOW_LATENCY_CPU_OPTIONS"
+            + ("" if lat_sync is not None else "; the synchronous-dispatch child failed: " + _latency_child.error)
+            + "."
         )
         rows.append(dict(what="step compile time", size="13 DoF", dtype=dtype, figure=t_compile, unit="s", baseline="", ratio=""))
         notes.append(f"baseline = QP differential IK (quadprog) with the same tasks, incl. the same jitted kinematics; max |qdot_QP - qdot_ctrl| on a limit-free state: {diff:.2e} rad/s (the QP weights, the controller prioritises the world task).")

@@ -94,6 +94,14 @@ def test_custom_and_damped_derivatives_vs_finite_differences():
     check_grads(sv, (jnp.asarray(B),), order=1, modes=["rev"], atol=1e-6, rtol=1e-5)
     for J in (jnp.asarray(A), jnp.asarray(B)):
         check_grads(dp, (J,), order=1, modes=["rev"], atol=1e-4, rtol=1e-3)
+    # the eigendecomposition path equals the closed form with the damping of sv_damping (Cholesky path)
+    for J in (A, np.asarray(B), _rand(rng, 6, 7, rank=4)):
+        lam2 = float(sv(jnp.asarray(J)))
+        ref = J.T @ np.linalg.inv(J @ J.T + lam2 * np.eye(6))
+        np.testing.assert_allclose(np.asarray(dp(jnp.asarray(J))), ref, atol=1e-9)
+    # derivatives w.r.t. the damping parameters, where the damping is active
+    dpp = jax.jit(lambda J, e, l: mc.damped_pinv(J, sv_eps=e, lam_max=l))
+    check_grads(dpp, (jnp.asarray(B), jnp.asarray(0.05), jnp.asarray(0.02)), order=1, modes=["fwd", "rev"], atol=1e-4, rtol=1e-3)
     # the gradient at an exactly singular Jacobian is finite
     g = jax.grad(lambda J: jnp.sum(mc.damped_pinv(J, sv_eps=0.05, lam_max=0.02)))(jnp.zeros((3, 6)))
     assert np.all(np.isfinite(np.asarray(g)))

@@ -272,3 +272,36 @@ def test_cooperative_controller_on_sim_pair_keeps_relative_pose():
         worst[label] = max(errs)
     assert worst["slow_jaco"] < 5.1e-3
     assert worst["slow_jaco"] > 1.5 * worst["equal"]
+
+
+def test_low_latency_compilation_matches_jit_and_never_recompiles():
+    def f(q, r):
+        return jnp.tanh(q) @ r + jnp.sum(q)
+
+    q, r = jnp.linspace(-1.0, 1.0, 13), jnp.ones((13, 4))
+    ref = np.asarray(jax.jit(f)(q, r))
+    np.testing.assert_allclose(np.asarray(hw.low_latency_jit(f)(q, r)), ref, rtol=1e-12)
+    exe = hw.compile_low_latency(f, q, r)
+    np.testing.assert_allclose(np.asarray(exe(q, r)), ref, rtol=1e-12)
+    with pytest.raises(TypeError):
+        exe(jnp.ones(12), r)  # an AOT executable refuses other shapes instead of recompiling
+    # the CPU options are per executable: the process's JAX config is unchanged
+    assert not hw.cpu_dispatch_is_synchronous()
+    # this session's CPU backend exists already: asking for synchronous dispatch now is an error
+    with pytest.raises(RuntimeError, match="before the first JAX computation"):
+        hw.use_synchronous_cpu_dispatch()
+
+
+def test_synchronous_dispatch_in_a_fresh_process():
+    import subprocess
+    import sys
+
+    code = (
+        "import jax; from mrjax import hw; assert jax.config.values[\"jax_cpu_enable_async_dispatch\"], 'import changed config';"
+        "hw.use_synchronous_cpu_dispatch(); import jax.numpy as jnp;"
+        "x = hw.low_latency_jit(lambda a: a * 2)(jnp.arange(3.0));"
+        "print(hw.cpu_dispatch_is_synchronous(), [float(v) for v in x])"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip().splitlines()[-1] == "True [0.0, 2.0, 4.0]"

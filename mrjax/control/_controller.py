@@ -241,6 +241,18 @@ def joint_limit_projector(J_a, J_b, *, null_a: bool, null_b: bool, sv_eps, lam_m
     return jnp.concatenate([top, bot], axis=0)
 
 
+def _projected_repulsion(qdot_plus, J_a, J_b, *, null_a: bool, null_b: bool, sv_eps, lam_max):
+    """``P_X qdot_plus`` of :func:`joint_limit_projector` block by block, without forming P_X."""
+    n_a = J_a.shape[1]
+
+    def block(J, use, x):
+        if not use:
+            return x
+        return x - damped_pinv(J, sv_eps=sv_eps, lam_max=lam_max) @ (J @ x)
+
+    return jnp.concatenate([block(J_a, null_a, qdot_plus[:n_a]), block(J_b, null_b, qdot_plus[n_a:])])
+
+
 def hierarchical_velocity(
     J_r, v_r, J_a_full, v_a, P_x, qdot_plus, *, sv_eps, lam_max, hierarchy: str = "strict", same_level=None
 ):
@@ -272,26 +284,37 @@ def hierarchical_velocity(
     Returns:
         ``(n,)`` joint velocity.
     """
-    n = J_r.shape[1]
-    eye = jnp.eye(n, dtype=J_r.dtype)
+    return _hierarchical(J_r, v_r, J_a_full, v_a, P_x @ qdot_plus, sv_eps=sv_eps, lam_max=lam_max,
+                         hierarchy=hierarchy, same_level=same_level)
+
+
+def _hierarchical(J_r, v_r, J_a_full, v_a, rep, *, sv_eps, lam_max, hierarchy, same_level):
+    """:func:`hierarchical_velocity` with the projected repulsion ``rep = P_X qdot_plus (n,)`` given.
+
+    Only matrix-vector products with the (m, n) Jacobians and their (n, m) inverses: the
+    projectors N_1 = I - J_R^+ J_R and N_12 = N_1 - (J_A N_1)^+ (J_A N_1) are applied, never
+    formed, so no (n, n) matrix is built (fewer operations, and on a CPU every buffer of a
+    13-DoF float32 step stays small enough for XLA to run the step on the calling thread).
+    """
     Jr_p = damped_pinv(J_r, sv_eps=sv_eps, lam_max=lam_max)
     q1 = Jr_p @ v_r
+
+    def n1(x):  # N_1 x
+        return x - Jr_p @ (J_r @ x)
+
     if hierarchy == "additive":
         Ja_p = damped_pinv(J_a_full, sv_eps=sv_eps, lam_max=lam_max)
-        inner = Ja_p @ v_a + P_x @ qdot_plus
-        return q1 + inner - Jr_p @ (J_r @ inner)
+        return q1 + n1(Ja_p @ v_a + rep)
     if hierarchy != "strict":
         raise InputError(f"hierarchy: expected 'strict' or 'additive', got {hierarchy!r}")
-    N1 = eye - Jr_p @ J_r
-    J2N1 = J_a_full @ N1
+    J2N1 = J_a_full - (J_a_full @ Jr_p) @ J_r  # J_A N_1
     J2N1_p = damped_pinv(J2N1, sv_eps=sv_eps, lam_max=lam_max)
     q2 = J2N1_p @ (v_a - J_a_full @ q1)
-    N12 = N1 - J2N1_p @ J2N1
-    rep = P_x @ qdot_plus
     zero = jnp.zeros_like(rep)
     rep_2 = jnp.where(same_level, rep, zero)
     rep_3 = jnp.where(same_level, zero, rep)
-    return q1 + q2 + N1 @ rep_2 + N12 @ rep_3
+    # N_1 rep_2 + N_12 rep_3 = N_1 (rep_2 + rep_3) - (J_A N_1)^+ (J_A N_1) rep_3
+    return q1 + q2 + n1(rep_2 + rep_3) - J2N1_p @ (J2N1 @ rep_3)
 
 
 def binary_switching_velocity(J_r, v_r, J_a_full, v_a, w, qdot_plus, *, sv_eps, lam_max):
@@ -398,15 +421,15 @@ def step(params: ControlParams, state: ControlState, reference: Reference, *, sy
     J_a_full = jnp.concatenate([J_a[ra, :], jnp.zeros((len(ra), n_b), J_a.dtype)], axis=1)
     lim = system.limits
     qdot_plus, w = repulsive_velocity(q, lim.q_min, lim.q_max, params.beta, params.H, lim.active, kind=system.activation)
-    P_x = joint_limit_projector(
-        J_a[ra, :], J_b[rb, :], null_a=system.null_a, null_b=system.null_b, sv_eps=sv_eps, lam_max=lam_max
-    )
     same_level = jnp.asarray(np.concatenate([np.full(n_a, not system.null_a), np.full(n_b, not system.null_b)]))
     if system.activation == "binary":
         qdot = binary_switching_velocity(J_r_full[rr, :], v_r, J_a_full, v_a, w, qdot_plus, sv_eps=sv_eps, lam_max=lam_max)
     else:
-        qdot = hierarchical_velocity(
-            J_r_full[rr, :], v_r, J_a_full, v_a, P_x, qdot_plus,
+        rep = _projected_repulsion(
+            qdot_plus, J_a[ra, :], J_b[rb, :], null_a=system.null_a, null_b=system.null_b, sv_eps=sv_eps, lam_max=lam_max
+        )
+        qdot = _hierarchical(
+            J_r_full[rr, :], v_r, J_a_full, v_a, rep,
             sv_eps=sv_eps, lam_max=lam_max, hierarchy=system.hierarchy, same_level=same_level,
         )
     ok = ok_in & jnp.all(jnp.isfinite(qdot))

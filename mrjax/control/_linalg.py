@@ -7,11 +7,13 @@ task is met to round-off, J J^+ v = v), (b) finite at and near singularities, an
 pseudo-inverse has none of (b)-(c) under autodiff (its derivative contains
 1/(s_i^2 - s_j^2) and 1/s terms); ``numpy``/``jax.numpy.linalg.pinv`` truncate
 singular values, which is discontinuous. Here the damped least-squares inverse
-J^T (J J^T + lambda^2 I)^{-1} is built on one Cholesky factorisation, and the
-damping lambda^2 is switched on smoothly only when the smallest singular value
-of J drops below a threshold ("numerical filtering", Nakamura & Hanafusa 1986;
-Chiaverini 1997). The smallest eigenvalue of J J^T carries a custom JVP
-(d lambda_min = v^T dA v), tested against finite differences.
+J^T (J J^T + lambda^2 I)^{-1} has its damping lambda^2 switched on smoothly only
+when the smallest singular value of J drops below a threshold ("numerical
+filtering", Nakamura & Hanafusa 1986; Chiaverini 1997). With that damping, one
+symmetric eigendecomposition of J J^T gives both the smallest singular value and
+the inverse, under a custom JVP (the derivative of a matrix inverse, with
+d lambda_min = v^T dA v); with a fixed damping it is one Cholesky factorisation.
+Both derivatives are tested against finite differences.
 
 All kernels are written for one problem (matrices without batch axes) and are
 lifted with ``jax.vmap`` by callers.
@@ -98,6 +100,47 @@ def sv_damping(J: jax.Array, sv_eps, lam_max) -> jax.Array:
     return jnp.square(lam_max) * jnp.square(r)
 
 
+def _sv_schedule(w0, sv_eps, lam_max):
+    """lambda^2 of :func:`sv_damping` from the smallest eigenvalue ``w0`` of J J^T, and r."""
+    s2 = jnp.maximum(w0, 0.0)
+    r = jnp.clip(1.0 - s2 / jnp.square(sv_eps), 0.0, 1.0)
+    return jnp.square(lam_max) * jnp.square(r), r, s2
+
+
+@jax.custom_jvp
+def _sv_damped_inverse(M, sv_eps, lam_max):
+    """(M + lambda^2 I)^{-1} for ``M = J J^T (m, m)`` with lambda^2 of :func:`sv_damping`.
+
+    One symmetric eigendecomposition M = V diag(w) V^T gives both the damping (from w_0,
+    the smallest eigenvalue) and the inverse V diag(1 / (w + lambda^2)) V^T: one LAPACK
+    call where an eigenvalue solve plus a Cholesky factorisation and two triangular solves
+    were three to four (the controller step calls this three times). The JVP is the
+    derivative of the matrix inverse, d(A^{-1}) = -A^{-1} dA A^{-1} with
+    dA = dM + d(lambda^2) I and d(w_0) = v_0^T dM v_0 (:func:`min_eigenvalue`), so it has no
+    1/(w_i - w_j) terms of an eigenvector derivative and is finite at repeated eigenvalues.
+    """
+    w, V = jnp.linalg.eigh(M)
+    lam2, _, _ = _sv_schedule(w[0], sv_eps, lam_max)
+    return (V / (w + lam2)[None, :]) @ V.T
+
+
+@_sv_damped_inverse.defjvp
+def _sv_damped_inverse_jvp(primals, tangents):
+    (M, sv_eps, lam_max), (dM, d_eps, d_lam) = primals, tangents
+    w, V = jnp.linalg.eigh(M)
+    lam2, r, s2 = _sv_schedule(w[0], sv_eps, lam_max)
+    inv = (V / (w + lam2)[None, :]) @ V.T
+    v = V[:, 0]
+    dM = 0.5 * (dM + dM.T)
+    ds2 = jnp.where(w[0] > 0, v @ dM @ v, 0.0)
+    eps2 = jnp.square(sv_eps)
+    # r = 1 - s2 / eps2 inside (0, 1); constant (clipped) outside
+    dr = jnp.where((r > 0) & (r < 1), -ds2 / eps2 + 2.0 * s2 * d_eps / (eps2 * sv_eps), 0.0)
+    dlam2 = 2.0 * lam_max * d_lam * jnp.square(r) + 2.0 * jnp.square(lam_max) * r * dr
+    dA = dM + dlam2 * jnp.eye(M.shape[0], dtype=M.dtype)
+    return inv, -(inv @ dA @ inv)
+
+
 @full_precision
 def damped_pinv(J: jax.Array, lam2=None, *, sv_eps=None, lam_max=None) -> jax.Array:
     """Damped least-squares inverse J^T (J J^T + lambda^2 I)^{-1} (7.7 with damping).
@@ -125,7 +168,8 @@ def damped_pinv(J: jax.Array, lam2=None, *, sv_eps=None, lam_max=None) -> jax.Ar
     if lam2 is None:
         if sv_eps is None or lam_max is None:
             raise TypeError("damped_pinv: give lam2, or both sv_eps and lam_max")
-        lam2 = sv_damping(J, sv_eps, lam_max)
+        dt = J.dtype
+        return J.T @ _sv_damped_inverse(J @ J.T, jnp.asarray(sv_eps, dt), jnp.asarray(lam_max, dt))
     M = J @ J.T + lam2 * jnp.eye(m, dtype=J.dtype)
     c = jsl.cho_factor(M, lower=True)
     return jsl.cho_solve(c, J).T

@@ -8,6 +8,9 @@
   watchdog on stale state, velocity/position clamps, safe stop on any fault;
   ``LoopConfig(realtime=True, rt_priority=...)`` runs it with the garbage collector
   off and under SCHED_FIFO (:func:`realtime`).
+- :func:`use_synchronous_cpu_dispatch`, :func:`low_latency_jit`, :func:`compile_low_latency`
+  — shorter batch-1 calls on a CPU (run computations on the calling thread; no
+  thread pool for the controller's small products).
 - :class:`SimArmPair` — a MuJoCo arm pair with low-level velocity servos of
   different quality (the Jaco's was fixed and slow) and a simulated clock.
 
@@ -16,11 +19,19 @@ of this release: each needs its vendor SDK, which is not on PyPI.
 """
 
 from mrjax.hw._interface import ArmInterface, CombinedArm, JointState
+from mrjax.hw._latency import (
+    LOW_LATENCY_CPU_OPTIONS,
+    compile_low_latency,
+    cpu_dispatch_is_synchronous,
+    low_latency_jit,
+    use_synchronous_cpu_dispatch,
+)
 from mrjax.hw._loop import LoopConfig, LoopReport, MonotonicClock, clamp_command, realtime, run_fixed_rate
 from mrjax.hw._policy import base_pose, controller_policy
 from mrjax.hw._sim import SimArmPair, SimClock
 
 __all__ = [
+    "LOW_LATENCY_CPU_OPTIONS",
     "ArmInterface",
     "CombinedArm",
     "JointState",
@@ -32,6 +43,10 @@ __all__ = [
     "controller_policy",
     "SimClock",
     "clamp_command",
+    "compile_low_latency",
+    "cpu_dispatch_is_synchronous",
+    "low_latency_jit",
     "realtime",
     "run_fixed_rate",
+    "use_synchronous_cpu_dispatch",
 ]

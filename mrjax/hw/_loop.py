@@ -61,14 +61,17 @@ def realtime(priority: Optional[int] = None):
     the calling thread runs under ``SCHED_FIFO`` at that priority (Linux; needs
     CAP_SYS_NICE). Pin the *process* before JAX starts (``taskset -c N python ...``)
     for the shortest latency: on a CPU, XLA splits large operations over its thread
-    pool, and the hand-off between cores costs far more than a controller step.
+    pool, and the hand-off between cores costs far more than a controller step. For
+    the same reason, start a real-time process with :func:`use_synchronous_cpu_dispatch`.
 
     Args:
         priority: SCHED_FIFO priority 1..99, or None to leave the scheduler alone.
 
     Yields:
         dict of what was applied: ``gc_disabled``, ``sched_fifo`` (bool), ``cpus``
-        (the cores the process may run on) and ``sched_error`` (why FIFO was refused).
+        (the cores the process may run on), ``sched_error`` (why FIFO was refused) and
+        ``cpu_sync_dispatch`` (whether JAX runs CPU computations on the calling thread;
+        see :func:`use_synchronous_cpu_dispatch`, which must be called at process start).
 
     >>> with realtime() as rt:
     ...     rt["gc_disabled"]
@@ -76,7 +79,10 @@ def realtime(priority: Optional[int] = None):
     """
     if priority is not None and not (isinstance(priority, int) and 1 <= priority <= 99):
         raise InputError(f"priority: expected an integer SCHED_FIFO priority 1..99 or None, got {priority!r}")
-    info = {"gc_disabled": False, "sched_fifo": False, "sched_error": None, "cpus": None}
+    from mrjax.hw._latency import cpu_dispatch_is_synchronous
+
+    info = {"gc_disabled": False, "sched_fifo": False, "sched_error": None, "cpus": None,
+            "cpu_sync_dispatch": cpu_dispatch_is_synchronous()}
     try:
         info["cpus"] = sorted(os.sched_getaffinity(0))
     except (AttributeError, OSError):

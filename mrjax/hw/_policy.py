@@ -2,7 +2,8 @@
 
 The loop calls ``policy(controller_state, q, qdot, t) -> (qdot_cmd, controller_state)``.
 :func:`controller_policy` builds that from the same jitted ``mrjax.control.step``
-used by the simulated rollouts: the reference trajectory is sampled at the
+used by the simulated rollouts (compiled with the low-latency CPU options of
+:func:`~mrjax.hw.low_latency_jit`): the reference trajectory is sampled at the
 loop's time ``t`` (index ``round(t / dt)``, held at the last sample), so a
 late tick follows the trajectory's clock rather than drifting.
 """
@@ -33,7 +34,9 @@ def controller_policy(params, system, references, dt: float):
     n_steps = int(jax.tree_util.tree_leaves(references)[0].shape[0])
     dtype = params.K.dtype if hasattr(params, "K") else jnp.result_type(float)
 
-    @jax.jit
+    from mrjax.hw._latency import low_latency_jit
+
+    @low_latency_jit
     def policy(cs, q, qdot, t):
         k = jnp.clip(jnp.round(jnp.asarray(t, dtype) / dt).astype(jnp.int32), 0, n_steps - 1)
         ref = jax.tree_util.tree_map(lambda x: x[k], references)
