@@ -73,10 +73,13 @@ def _latency_child(n_calls: int):
     import subprocess
     import sys
 
-    env = dict(os.environ, JAX_CPU_ENABLE_ASYNC_DISPATCH="false", JAX_PLATFORMS="cpu")
+    env = dict(os.environ, JAX_PLATFORMS="cpu")
     if jax.config.values.get("jax_enable_x64"):
         env["JAX_ENABLE_X64"] = "1"
-    code = f"import json; from benchmarks.bench_control import _latency; r = _latency({n_calls}); r.pop('_s_ctrl'); print('JSON' + json.dumps(r))"
+    code = (
+        "import json; from mrjax import hw; hw.use_synchronous_cpu_dispatch(); assert hw.cpu_dispatch_is_synchronous();"
+        f"from benchmarks.bench_control import _latency; r = _latency({n_calls}); r.pop('_s_ctrl'); print('JSON' + json.dumps(r))"
+    )
     try:
         p = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=900)
         line = [x for x in p.stdout.splitlines() if x.startswith("JSON")]
@@ -176,8 +179,8 @@ def run(quick: bool) -> dict:
         notes.append(
             f"latency samples: {n_calls} calls each, gc off; SCHED_FIFO {'on' if rt['sched_fifo'] else 'off'}"
             f"{' (' + rt['sched_error'] + ')' if rt['sched_error'] else ''}; process cores {rt['cpus']}. "
-            "Synchronous dispatch = a child process started with JAX_CPU_ENABLE_ASYNC_DISPATCH=false "
-            "(mrjax.hw.use_synchronous_cpu_dispatch); low-latency options = mrjax.hw.LOW_LATENCY_CPU_OPTIONS"
+            "Synchronous dispatch = a child process that calls mrjax.hw.use_synchronous_cpu_dispatch() "
+            "before its first JAX computation; low-latency options = mrjax.hw.LOW_LATENCY_CPU_OPTIONS"
             + ("" if lat_sync is not None else "; the synchronous-dispatch child failed: " + _latency_child.error)
             + "."
         )

@@ -305,3 +305,21 @@ def test_synchronous_dispatch_in_a_fresh_process():
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert out.returncode == 0, out.stderr
     assert out.stdout.strip().splitlines()[-1] == "True [0.0, 2.0, 4.0]"
+
+
+def test_control_loop_command_runs_the_sim_pair_with_synchronous_dispatch(tmp_path):
+    """``mrjax control loop``: a fresh process, synchronous CPU dispatch, Case A through run_fixed_rate."""
+    import json
+    import subprocess
+    import sys
+
+    cmd = [sys.executable, "-m", "mrjax.cli", "control", "loop", "--ticks", "40", "--out", str(tmp_path)]
+    out = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stderr[-2000:]
+    res = json.loads((tmp_path / "loop_A.json").read_text())
+    assert res["fault"] is None and res["ticks"] == 40
+    assert res["cpu_sync_dispatch"] is True and res["sync_dispatch_note"] is None
+    assert 0 < res["compute_p50_us"] <= res["compute_p99_us"] <= res["compute_max_us"]
+    assert res["max_relative_position_error_m"] < 5.1e-3  # the dissertation's hardware bound (Ch. 8.4)
+    bad = subprocess.run(cmd[:5] + ["--ticks", "0"], capture_output=True, text=True, timeout=300)
+    assert bad.returncode != 0 and "--ticks" in bad.stderr

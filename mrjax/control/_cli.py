@@ -1,4 +1,8 @@
-"""``mrjax control case I|II|III|A|B|C|D`` and ``mrjax control tune``: Ch. 8 reproductions and gain tuning."""
+"""``mrjax control case I|II|III|A|B|C|D``, ``mrjax control tune`` and ``mrjax control loop``.
+
+Ch. 8 reproductions, gain tuning, and the controller run through :mod:`mrjax.hw`'s
+fixed-rate loop on the simulated Jaco + LWR4+ pair (with its per-tick latency).
+"""
 
 from __future__ import annotations
 
@@ -25,7 +29,78 @@ def register(subparsers) -> None:
     t.add_argument("--out", default="control_out")
     t.add_argument("--x64", action="store_true")
     t.set_defaults(func=_tune)
+    lp = sub.add_parser("loop", help="run the controller in mrjax.hw's fixed-rate loop on the simulated Jaco + LWR4+ pair; "
+                                     "report per-tick compute latency and the relative position error")
+    lp.add_argument("--case", default="A", choices=["A", "B", "C", "D"])
+    lp.add_argument("--ticks", type=int, default=1000)
+    lp.add_argument("--rate", type=float, default=100.0, help="loop rate [Hz] (the references are sampled at it)")
+    lp.add_argument("--realtime", action="store_true", help="garbage collector off and SCHED_FIFO (priority 50) in the loop")
+    lp.add_argument("--async-dispatch", action="store_true",
+                    help="keep JAX's default asynchronous CPU dispatch (default: synchronous, shorter calls)")
+    lp.add_argument("--out", default="control_out")
+    lp.set_defaults(func=_loop)
     p.set_defaults(func=lambda a: p.print_help() or 2)
+
+
+def _loop(args: argparse.Namespace) -> int:
+    from mrjax import hw
+
+    sync_note = None
+    if not args.async_dispatch:
+        try:
+            hw.use_synchronous_cpu_dispatch()  # before the first JAX computation of this process
+        except RuntimeError as e:
+            sync_note = str(e)
+    import numpy as np
+
+    from mrjax import control as mc
+    from mrjax import kinematics as mk
+    from mrjax._errors import InputError
+    from mrjax._io import atomic_write_json
+
+    if args.ticks < 1:
+        raise InputError(f"--ticks: expected a positive number of ticks, got {args.ticks}")
+    if not (args.rate > 0 and np.isfinite(args.rate)):
+        raise InputError(f"--rate: expected a positive rate in Hz, got {args.rate}")
+    case = mc.dual_arm_case(args.case, dt=1.0 / args.rate)
+    s = case.system
+    pa, qa = hw.base_pose(s.T_world_ba)
+    pb, qb = hw.base_pose(s.T_world_bb)
+    q0 = np.asarray(case.q0)
+    pair = hw.SimArmPair(("jaco", "kuka_lwr4p"), base_pos=(pa, pb), base_quat=(qa, qb), q0=(q0[:6], q0[6:]))
+    robot = hw.CombinedArm(pair.handles)
+    policy = hw.controller_policy(case.params, s, case.references, case.dt)
+    P_R = np.asarray(case.reference_at(0).T_ae_be)[:3, 3]
+    states = []
+    rep = hw.run_fixed_rate(
+        policy, robot, 0,
+        config=hw.LoopConfig(rate_hz=args.rate, max_ticks=args.ticks, realtime=args.realtime,
+                             rt_priority=50 if args.realtime else None),
+        clock=pair.clock, on_tick=lambda tick, st, cmd, cs: states.append(np.asarray(st.q).copy()),
+    )
+    err = 0.0
+    if states:
+        T = np.asarray(mk.relative_pose(s.arm_a, np.stack(states)[:, :6], s.T_world_ba, s.arm_b, np.stack(states)[:, 6:], s.T_world_bb))
+        err = float(np.linalg.norm(T[:, :3, 3] - P_R, axis=-1).max())
+    summ = rep.summary()
+    res = {
+        "case": args.case,
+        "rate_hz": args.rate,
+        "ticks": summ["ticks"],
+        "fault": summ["fault"],
+        "cpu_sync_dispatch": hw.cpu_dispatch_is_synchronous(),
+        "sync_dispatch_note": sync_note,
+        "compute_p50_us": summ["compute_p50_s"] * 1e6,
+        "compute_p99_us": summ["compute_p99_s"] * 1e6,
+        "compute_max_us": summ["compute_max_s"] * 1e6,
+        "compile_s": summ["compile_s"],
+        "clamped_ticks": summ["clamped_ticks"],
+        "max_relative_position_error_m": err,
+        "realtime": summ["realtime"],
+    }
+    atomic_write_json(Path(args.out) / f"loop_{args.case}.json", res)
+    print(json.dumps(res, indent=2, default=str))
+    return 0 if rep.fault is None else 1
 
 
 def _build(name, **kw):

@@ -8,9 +8,9 @@ Two settings shorten one controller call on a CPU, both measured in
   and on a pinned core the waiting thread and the worker share that core. With
   synchronous dispatch the computation runs on the calling thread. JAX reads this
   setting once, when it creates its CPU backend, so it must be chosen before the
-  first JAX computation of the process (:func:`use_synchronous_cpu_dispatch`, or
-  ``JAX_CPU_ENABLE_ASYNC_DISPATCH=false`` in the environment). The library never
-  sets it on import.
+  first JAX computation of the process (:func:`use_synchronous_cpu_dispatch`; it is
+  an absl flag, ``--jax_cpu_enable_async_dispatch=false``, not read from the
+  environment). The library never sets it on import.
 - **Single-threaded small matrix products** (:data:`LOW_LATENCY_CPU_OPTIONS`,
   passed per executable, so nothing global changes): the controller's products
   are 6 x 13 at most, too small to gain from XLA's Eigen thread pool.
@@ -48,7 +48,7 @@ def use_synchronous_cpu_dispatch() -> None:
     if xla_bridge.backends_are_initialized():
         raise RuntimeError(
             "use_synchronous_cpu_dispatch: JAX's CPU backend was already created with asynchronous dispatch; "
-            "call this before the first JAX computation, or start the process with JAX_CPU_ENABLE_ASYNC_DISPATCH=false"
+            "call this before the first JAX computation of the process"
         )
     jax.config.update("jax_cpu_enable_async_dispatch", False)
 
