@@ -61,6 +61,7 @@ __all__ = [
     "LP_UNBOUNDED",
     "LP_ITERATION_LIMIT",
     "LP_SKIPPED",
+    "LP_NOT_REACHED",
     "verify_basis",
     "LPSolution",
     "LPTolerances",
@@ -78,6 +79,8 @@ LP_INFEASIBLE = 1
 LP_UNBOUNDED = 2
 LP_ITERATION_LIMIT = 3
 LP_SKIPPED = -2
+#: a chain's right-hand side that the chain never reached (it stopped before it, or the problem was inactive)
+LP_NOT_REACHED = -1
 
 
 @jdc.pytree_dataclass
@@ -370,7 +373,7 @@ class DualChainSolution:
         basis: ``(R, m)`` int32 optimal basis per right-hand side (``n + i``:
             the free artificial of row ``i``, still basic in a redundant row).
         status: ``(R,)`` int32 ``LP_OPTIMAL`` / ``LP_INFEASIBLE`` /
-            ``LP_ITERATION_LIMIT``, or -1 where the chain stopped before it.
+            ``LP_ITERATION_LIMIT``, or ``LP_NOT_REACHED`` (-1) where the chain stopped before it.
         iterations: ``()`` int32 pivots over the whole chain.
     """
 
@@ -426,7 +429,7 @@ def solve_lp_dual_chain(
             side with the least total infeasibility ``sum min(B^-1 b_k, 0)`` at
             the current basis (fewer pivots, measured), instead of column order.
         active: bool scalar (may be traced); False skips the problem (every
-            status -1, no pivot): under ``vmap`` a batch then iterates only as
+            status ``LP_NOT_REACHED``, no pivot): under ``vmap`` a batch then iterates only as
             long as its active problems need.
 
     Returns:
@@ -505,7 +508,7 @@ def _chain_init(c, A, B, col_mask, st: _ChainStatic, active=True):
         redundant=jnp.zeros((m,), bool),
         obj=jnp.zeros((R,), dtype),
         bases=jnp.broadcast_to(basis0, (R, m)),
-        status=jnp.full((R,), -1, jnp.int32),
+        status=jnp.full((R,), LP_NOT_REACHED, jnp.int32),
         done=jnp.zeros((R,), bool),
     )
     return _ChainConsts(col_mask=col_mask, tol=tol, tol_h=tol_h), s0
@@ -624,7 +627,7 @@ def solve_lp_dual_chain_queue(
             scalar, ``0 <= i < n_problems``), fixed shapes; ``c >= 0``.
         n_problems: static count.
         active: optional ``(n_problems,)`` bool; inactive problems are not
-            solved (status -1, as ``active=False`` in :func:`solve_lp_dual_chain`).
+            solved (status ``LP_NOT_REACHED``, as ``active=False`` in :func:`solve_lp_dual_chain`).
         slots: static number of lanes (clipped to ``n_problems``).
         period: static pivots between refills.
         max_iter, degenerate_switch, stop_on_infeasible, dynamic_order: as in

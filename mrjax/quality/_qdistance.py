@@ -69,6 +69,7 @@ from mrjax.quality._lp import (
     LP_INFEASIBLE,
     LP_ITERATION_LIMIT,
     LP_OPTIMAL,
+    LP_NOT_REACHED,
     objective_from_basis,
     solve_lp,
     solve_lp_dual_chain,
@@ -192,7 +193,7 @@ def _chain_finish(a, mask, U, sol_g, sol_p) -> _Solved:
     bases_g = jnp.where(ok_g[:, None], sol_g.basis, basis_art_g[None, :])
     U_safe = jnp.where(ok_g[:, None], U, ones_g[None, :])
     gam, _, ver_g = jax.vmap(lambda u, bs: verify_basis(c_g, A_g, u, bs, m_g))(U_safe, bases_g)
-    gauge_ok = jnp.all(ok_g | (sol_g.status == LP_INFEASIBLE) | (sol_g.status == -1))
+    gauge_ok = jnp.all(ok_g | (sol_g.status == LP_INFEASIBLE) | (sol_g.status == LP_NOT_REACHED))
     k_star = jnp.argmax(jnp.where(ok_g, gam, -jnp.inf)).astype(jnp.int32)
 
     st_p = sol_p.status[0]
