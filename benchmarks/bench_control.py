@@ -41,16 +41,21 @@ def _step_samples(fn, args_list, n):
     return out
 
 
+def _inputs():
+    """The case, its first reference and 16 perturbed configurations (the latency inputs)."""
+    case = _case()
+    rng = np.random.default_rng(0)
+    qs = [jnp.asarray(np.asarray(case.q0) + 0.05 * rng.standard_normal(13), case.q0.dtype) for _ in range(16)]
+    return case, case.reference_at(0), qs
+
+
 def _latency(n_calls: int) -> dict:
     """p50/p90/p99 (us) of one controller step: jit, AOT, AOT with the low-latency options; and a no-op."""
     from mrjax import control as mc
     from mrjax import hw
 
-    case = _case()
+    case, ref, qs = _inputs()
     sysm, params = case.system, case.params
-    ref = case.reference_at(0)
-    rng = np.random.default_rng(0)
-    qs = [jnp.asarray(np.asarray(case.q0) + 0.05 * rng.standard_normal(13), case.q0.dtype) for _ in range(16)]
     fn = lambda q, r: mc.step(params, mc.ControlState(q), r, system=sysm)[0]  # noqa: E731
     step = jax.jit(fn)
     args = [(q, ref) for q in qs]
@@ -67,7 +72,7 @@ def _latency(n_calls: int) -> dict:
 
 
 def _latency_child(n_calls: int):
-    """:func:`_latency` in a fresh CPU process with synchronous dispatch (same cores); None if it failed."""
+    """:func:`_latency` in a fresh CPU process with synchronous dispatch (same cores): (result, "") or (None, why)."""
     import json
     import os
     import subprocess
@@ -85,13 +90,9 @@ def _latency_child(n_calls: int):
         line = [x for x in p.stdout.splitlines() if x.startswith("JSON")]
         if p.returncode != 0 or not line:
             raise RuntimeError(p.stderr.strip().splitlines()[-1] if p.stderr.strip() else f"rc {p.returncode}")
-        return json.loads(line[-1][4:])
+        return json.loads(line[-1][4:]), ""
     except Exception as e:  # noqa: BLE001
-        _latency_child.error = f"{type(e).__name__}: {e}"
-        return None
-
-
-_latency_child.error = ""
+        return None, f"{type(e).__name__}: {e}"
 
 
 def run(quick: bool) -> dict:
@@ -107,12 +108,9 @@ def run(quick: bool) -> dict:
     n_calls = 300 if quick else 5000
 
     with jax.default_device(cpu):
-        case = _case()
+        case, ref, qs = _inputs()
         sysm, params = case.system, case.params
         dtype = str(case.q0.dtype)
-        ref = case.reference_at(0)
-        rng = np.random.default_rng(0)
-        qs = [jnp.asarray(np.asarray(case.q0) + 0.05 * rng.standard_normal(13), case.q0.dtype) for _ in range(16)]
 
         step = jax.jit(lambda q, r: mc.step(params, mc.ControlState(q), r, system=sysm)[0])
         t0 = time.perf_counter()
@@ -121,7 +119,7 @@ def run(quick: bool) -> dict:
         lat = _latency(n_calls)
         s_ctrl = lat.pop("_s_ctrl")
         # the same three in a fresh process that runs CPU computations on the calling thread
-        lat_sync = _latency_child(n_calls)
+        lat_sync, sync_error = _latency_child(n_calls)
 
         # QP differential IK with the same tasks
         import quadprog
@@ -181,7 +179,7 @@ def run(quick: bool) -> dict:
             f"{' (' + rt['sched_error'] + ')' if rt['sched_error'] else ''}; process cores {rt['cpus']}. "
             "Synchronous dispatch = a child process that calls mrjax.hw.use_synchronous_cpu_dispatch() "
             "before its first JAX computation; low-latency options = mrjax.hw.LOW_LATENCY_CPU_OPTIONS"
-            + ("" if lat_sync is not None else "; the synchronous-dispatch child failed: " + _latency_child.error)
+            + ("" if lat_sync is not None else "; the synchronous-dispatch child failed: " + sync_error)
             + "."
         )
         rows.append(dict(what="step compile time", size="13 DoF", dtype=dtype, figure=t_compile, unit="s", baseline="", ratio=""))

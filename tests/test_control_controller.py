@@ -120,3 +120,39 @@ def test_choose_projector_rules():
     assert mc.choose_projector(7, 6, full, full, full) == "P_IA"
     assert mc.planar_case("III", duration=0.1).system.projector == "P_IB"
     assert mc.planar_case("III", rule="coupled", duration=0.1).system.projector == "I_AB"
+
+
+def test_step_vector_forms_equal_the_public_projector_forms():
+    """The step applies P_X, N_1 and N_12 to vectors; the public matrix forms (8.1)-(8.8) give the same qdot."""
+    from mrjax.control._controller import _hierarchical, _projected_repulsion
+
+    rng = np.random.default_rng(7)
+    kw = dict(sv_eps=0.05, lam_max=0.02)
+    for null_a, null_b in ((False, True), (True, False), (True, True), (False, False)):
+        J_a, J_b = jnp.asarray(rng.standard_normal((6, 6))), jnp.asarray(rng.standard_normal((6, 7)))
+        J_r = jnp.asarray(rng.standard_normal((6, 13)))
+        # a nearly singular relative task, so that the damping (and so N_1 != N_1^2) is active too
+        J_r = J_r.at[5].set(J_r[4] + 1e-3 * J_r[5])
+        J_af = jnp.concatenate([J_a, jnp.zeros((6, 7))], axis=1)
+        v_r, v_a, qp = (jnp.asarray(rng.standard_normal(k)) for k in (6, 6, 13))
+        same = jnp.asarray(np.concatenate([np.full(6, not null_a), np.full(7, not null_b)]))
+        P_x = mc.joint_limit_projector(J_a, J_b, null_a=null_a, null_b=null_b, **kw)
+        rep = _projected_repulsion(qp, J_a, J_b, null_a=null_a, null_b=null_b, **kw)
+        np.testing.assert_allclose(np.asarray(rep), np.asarray(P_x @ qp), atol=1e-12)
+        for hierarchy in ("strict", "additive"):
+            ref = mc.hierarchical_velocity(J_r, v_r, J_af, v_a, P_x, qp, hierarchy=hierarchy, same_level=same, **kw)
+            got = _hierarchical(J_r, v_r, J_af, v_a, rep, hierarchy=hierarchy, same_level=same, **kw)
+            np.testing.assert_allclose(np.asarray(got), np.asarray(ref), atol=1e-10)
+        # the strict form written with explicit (n, n) projectors, in numpy
+        Jr, Jaf = np.asarray(J_r), np.asarray(J_af)
+        Jr_p = np.asarray(mc.damped_pinv(J_r, **kw))
+        N1 = np.eye(13) - Jr_p @ Jr
+        J2N1 = Jaf @ N1
+        J2N1_p = np.asarray(mc.damped_pinv(jnp.asarray(J2N1), **kw))
+        N12 = N1 - J2N1_p @ J2N1
+        r = np.asarray(P_x) @ np.asarray(qp)
+        s = np.asarray(same)
+        q1 = Jr_p @ np.asarray(v_r)
+        ref_np = q1 + J2N1_p @ (np.asarray(v_a) - Jaf @ q1) + N1 @ np.where(s, r, 0.0) + N12 @ np.where(s, 0.0, r)
+        got = _hierarchical(J_r, v_r, J_af, v_a, rep, hierarchy="strict", same_level=same, **kw)
+        np.testing.assert_allclose(np.asarray(got), ref_np, atol=1e-9)

@@ -80,7 +80,8 @@ def _loop(args: argparse.Namespace) -> int:
     )
     err = 0.0
     if states:
-        T = np.asarray(mk.relative_pose(s.arm_a, np.stack(states)[:, :6], s.T_world_ba, s.arm_b, np.stack(states)[:, 6:], s.T_world_bb))
+        Q = np.stack(states)
+        T = np.asarray(mk.relative_pose(s.arm_a, Q[:, :6], s.T_world_ba, s.arm_b, Q[:, 6:], s.T_world_bb))
         err = float(np.linalg.norm(T[:, :3, 3] - P_R, axis=-1).max())
     summ = rep.summary()
     res = {

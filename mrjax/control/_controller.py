@@ -242,7 +242,7 @@ def joint_limit_projector(J_a, J_b, *, null_a: bool, null_b: bool, sv_eps, lam_m
 
 
 def _projected_repulsion(qdot_plus, J_a, J_b, *, null_a: bool, null_b: bool, sv_eps, lam_max):
-    """``P_X qdot_plus`` of :func:`joint_limit_projector` block by block, without forming P_X."""
+    """``P_X qdot_plus`` of (8.2), (8.8) (:func:`joint_limit_projector`) block by block, without forming P_X."""
     n_a = J_a.shape[1]
 
     def block(J, use, x):
@@ -289,7 +289,7 @@ def hierarchical_velocity(
 
 
 def _hierarchical(J_r, v_r, J_a_full, v_a, rep, *, sv_eps, lam_max, hierarchy, same_level):
-    """:func:`hierarchical_velocity` with the projected repulsion ``rep = P_X qdot_plus (n,)`` given.
+    """(8.1)/(8.6) as :func:`hierarchical_velocity`, with the projected repulsion ``rep = P_X qdot_plus (n,)`` given.
 
     Only matrix-vector products with the (m, n) Jacobians and their (n, m) inverses: the
     projectors N_1 = I - J_R^+ J_R and N_12 = N_1 - (J_A N_1)^+ (J_A N_1) are applied, never

@@ -94,10 +94,7 @@ def sv_damping(J: jax.Array, sv_eps, lam_max) -> jax.Array:
     Returns:
         scalar lambda^2.
     """
-    s2 = jnp.maximum(min_eigenvalue(J @ J.T), 0.0)
-    eps2 = jnp.square(sv_eps)
-    r = jnp.clip(1.0 - s2 / eps2, 0.0, 1.0)
-    return jnp.square(lam_max) * jnp.square(r)
+    return _sv_schedule(min_eigenvalue(J @ J.T), sv_eps, lam_max)[0]
 
 
 def _sv_schedule(w0, sv_eps, lam_max):
@@ -119,20 +116,22 @@ def _sv_damped_inverse(M, sv_eps, lam_max):
     dA = dM + d(lambda^2) I and d(w_0) = v_0^T dM v_0 (:func:`min_eigenvalue`), so it has no
     1/(w_i - w_j) terms of an eigenvector derivative and is finite at repeated eigenvalues.
     """
+    return _sv_damped_inverse_parts(M, sv_eps, lam_max)[0]
+
+
+def _sv_damped_inverse_parts(M, sv_eps, lam_max):
+    """(inverse, smallest eigenvector v_0, w_0, r, s2) of :func:`_sv_damped_inverse`."""
     w, V = jnp.linalg.eigh(M)
-    lam2, _, _ = _sv_schedule(w[0], sv_eps, lam_max)
-    return (V / (w + lam2)[None, :]) @ V.T
+    lam2, r, s2 = _sv_schedule(w[0], sv_eps, lam_max)
+    return (V / (w + lam2)[None, :]) @ V.T, V[:, 0], w[0], r, s2
 
 
 @_sv_damped_inverse.defjvp
 def _sv_damped_inverse_jvp(primals, tangents):
     (M, sv_eps, lam_max), (dM, d_eps, d_lam) = primals, tangents
-    w, V = jnp.linalg.eigh(M)
-    lam2, r, s2 = _sv_schedule(w[0], sv_eps, lam_max)
-    inv = (V / (w + lam2)[None, :]) @ V.T
-    v = V[:, 0]
+    inv, v, w0, r, s2 = _sv_damped_inverse_parts(M, sv_eps, lam_max)
     dM = 0.5 * (dM + dM.T)
-    ds2 = jnp.where(w[0] > 0, v @ dM @ v, 0.0)
+    ds2 = jnp.where(w0 > 0, v @ dM @ v, 0.0)
     eps2 = jnp.square(sv_eps)
     # r = 1 - s2 / eps2 inside (0, 1); constant (clipped) outside
     dr = jnp.where((r > 0) & (r < 1), -ds2 / eps2 + 2.0 * s2 * d_eps / (eps2 * sv_eps), 0.0)

@@ -55,8 +55,6 @@ def use_synchronous_cpu_dispatch() -> None:
 
 def cpu_dispatch_is_synchronous() -> bool:
     """True when JAX is set to run CPU computations on the calling thread."""
-    import jax
-
     return not _async_dispatch()
 
 

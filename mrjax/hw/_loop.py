@@ -27,6 +27,7 @@ import numpy as np
 
 from mrjax._errors import InputError
 from mrjax.hw._interface import ArmInterface, JointState
+from mrjax.hw._latency import cpu_dispatch_is_synchronous
 
 
 class Clock(Protocol):
@@ -79,8 +80,6 @@ def realtime(priority: Optional[int] = None):
     """
     if priority is not None and not (isinstance(priority, int) and 1 <= priority <= 99):
         raise InputError(f"priority: expected an integer SCHED_FIFO priority 1..99 or None, got {priority!r}")
-    from mrjax.hw._latency import cpu_dispatch_is_synchronous
-
     info = {"gc_disabled": False, "sched_fifo": False, "sched_error": None, "cpus": None,
             "cpu_sync_dispatch": cpu_dispatch_is_synchronous()}
     try:

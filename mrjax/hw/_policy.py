@@ -16,6 +16,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from mrjax.hw._latency import low_latency_jit
+
 
 def controller_policy(params, system, references, dt: float):
     """A jitted loop policy running ``mrjax.control.step`` on a sampled reference.
@@ -33,8 +35,6 @@ def controller_policy(params, system, references, dt: float):
 
     n_steps = int(jax.tree_util.tree_leaves(references)[0].shape[0])
     dtype = params.K.dtype if hasattr(params, "K") else jnp.result_type(float)
-
-    from mrjax.hw._latency import low_latency_jit
 
     @low_latency_jit
     def policy(cs, q, qdot, t):
