@@ -7,7 +7,9 @@ queue), the d+ LP (sets that are not force closure), the verification of
 every optimal basis from the original data, and the differentiable values
 from the bases. The gauge chain is also run with the pivot row, column and
 right-hand side taken by masked sums instead of gathers (``onehot``; the
-same pivots, checked). Parts are timed in isolation, so their sum need not
+same pivots, checked), and with the pivots between refills unrolled (one
+loop iteration per refill; on a GPU every loop iteration waits for its
+condition on the host). Parts are timed in isolation, so their sum need not
 equal the whole; the ratio column is part / whole.
 """
 
@@ -39,15 +41,18 @@ def run(quick: bool) -> dict:
             U = jnp.asarray(U_np, dtype)
             mask = jnp.ones(w.shape[:2], bool)
 
-            def gauge(w, onehot=False):
+            def gauge(w, **kw):
                 return solve_lp_dual_chain_queue(lambda i: _chain_data(w[i], mask[i], U)[0], N, slots=slots,
-                                                 stop_on_infeasible=True, onehot=onehot)
+                                                 stop_on_infeasible=True, **kw)
 
             def dplus(w, fc):
                 return solve_lp_dual_chain_queue(lambda i: _chain_data(w[i], mask[i], U)[1], N, ~fc, slots=slots)
 
             g_fn = jax.jit(gauge)
-            g1_fn = jax.jit(lambda w: gauge(w, True))
+            g1_fn = jax.jit(lambda w: gauge(w, onehot=True))
+            gu_fn = jax.jit(lambda w: gauge(w, unroll=True))
+            gu16_fn = jax.jit(lambda w: gauge(w, unroll=True, period=16))
+            gu1_fn = jax.jit(lambda w: gauge(w, unroll=True, onehot=True))
             sol_g = g_fn(w)
             fc = jnp.all(sol_g.status == LP_OPTIMAL, axis=-1)
             p_fn = jax.jit(dplus)
@@ -56,15 +61,23 @@ def run(quick: bool) -> dict:
             sv = fin_fn(w, mask, sol_g, sol_p)
             ev_fn = jax.jit(jax.vmap(lambda a, m, s: _evaluate(a, m, U, s)))
             sol_g1 = g1_fn(w)
-            same = bool(jnp.all(sol_g1.basis == sol_g.basis)) and bool(
-                jnp.all(jnp.where(jnp.isfinite(sol_g.objective), sol_g1.objective == sol_g.objective, True)))
+            def same_as(sol):
+                return bool(jnp.all(sol.basis == sol_g.basis)) and bool(
+                    jnp.all(jnp.where(jnp.isfinite(sol_g.objective), sol.objective == sol_g.objective, True)))
+
+            same = same_as(sol_g1)
+            same_u = all(same_as(f(w)) for f in (gu_fn, gu16_fn, gu1_fn))
             notes.append(f"{dtype}: onehot gauge chain gives the same bases and objectives: {same}; "
+                         f"unrolled variants too: {same_u}; "
                          f"force closure {float(jnp.mean(fc)):.0%}; pivots per set mean "
                          f"{float(jnp.mean(sol_g.iterations + sol_p.iterations)):.1f}")
             parts = {
                 "whole signed Q-distance (q_distance_info)": lambda: q_distance_info(w, U, validate=False).q,
                 f"gauge chain, work queue of {slots} lanes": lambda: g_fn(w).objective,
                 f"gauge chain, pivot row/column by masked sums (onehot; candidate)": lambda: g1_fn(w).objective,
+                "gauge chain, 8 pivots per refill unrolled (candidate)": lambda: gu_fn(w).objective,
+                "gauge chain, 16 pivots per refill unrolled (candidate)": lambda: gu16_fn(w).objective,
+                "gauge chain, unrolled and onehot (candidate)": lambda: gu1_fn(w).objective,
                 "d+ LP (sets not force closure)": lambda: p_fn(w, fc).objective,
                 "basis verification (_chain_finish)": lambda: fin_fn(w, mask, sol_g, sol_p).certified,
                 "values from the bases (_evaluate)": lambda: ev_fn(w, mask, sv).q,

@@ -31,6 +31,7 @@ def work_queue(
     slots: int,
     period: int = 8,
     active: Optional[jax.Array] = None,
+    unroll: bool = False,
 ):
     """Run ``n`` problems through ``slots`` lanes; return the stacked ``result`` of each.
 
@@ -46,6 +47,9 @@ def work_queue(
         period: static steps between refills.
         active: optional ``(n,)`` bool; inactive problems are not run and get
             ``result(load(0, False))``.
+        unroll: static; unroll the ``period`` steps between refills (one
+            loop iteration per refill instead of ``period + 1``: on a GPU each
+            loop iteration waits for its condition on the host).
 
     Returns:
         ``result``'s pytree with a leading axis of ``n``.
@@ -74,7 +78,7 @@ def work_queue(
 
     def body(carry):
         state, lane, ptr, out = carry
-        state = lax.fori_loop(0, period, lambda _, s: jax.vmap(guarded)(s), state)
+        state = lax.fori_loop(0, period, lambda _, s: jax.vmap(guarded)(s), state, unroll=bool(unroll))
         fin = ~jax.vmap(running)(state) & (lane < N)
         idx = jnp.where(fin, lane, N)
         out = jax.tree_util.tree_map(lambda o, r: o.at[idx].set(r, mode="drop"), out, jax.vmap(result)(state))

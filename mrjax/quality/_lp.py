@@ -611,6 +611,7 @@ def solve_lp_dual_chain_queue(
     stop_on_infeasible: bool = False,
     dynamic_order: bool = True,
     onehot: bool = False,
+    unroll: bool = False,
 ) -> DualChainSolution:
     """:func:`solve_lp_dual_chain` for ``n_problems`` problems through a work queue of ``slots`` lanes.
 
@@ -635,6 +636,8 @@ def solve_lp_dual_chain_queue(
         onehot: static; take the pivot row, column and right-hand side by
             masked sums (elementwise) instead of gathers: the same pivots and
             values (exact), compared in ``python -m benchmarks qdparts``.
+        unroll: static; unroll the ``period`` pivots between refills
+            (:func:`mrjax._queue.work_queue`); same pivots and values.
 
     Returns:
         :class:`DualChainSolution` with a leading axis of ``n_problems``.
@@ -655,6 +658,7 @@ def solve_lp_dual_chain_queue(
         slots=slots,
         period=period,
         active=active,
+        unroll=unroll,
     )
 
 
