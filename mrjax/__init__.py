@@ -10,10 +10,14 @@ Subpackages (import what you need; nothing here touches global JAX config):
 - ``mrjax.kinematics``    FK, Jacobians, relative Jacobian, IK (Ch. 7)
 - ``mrjax.control``       task-priority cooperative controller (Ch. 8)
 - ``mrjax.hw``            fixed-rate loop for real arms (Ch. 8.4)
+
+``mrjax.enable_compilation_cache()`` opts in to JAX's persistent compilation cache
+(global JAX config, only when called; the ``mrjax`` command line calls it).
 """
 
+from mrjax._cache import enable_compilation_cache
 from mrjax._errors import FormatError, InputError, MrjaxError, NotCertifiedError
 
 __version__ = "0.1.0"
 
-__all__ = ["MrjaxError", "InputError", "FormatError", "NotCertifiedError", "__version__"]
+__all__ = ["MrjaxError", "InputError", "FormatError", "NotCertifiedError", "enable_compilation_cache", "__version__"]

@@ -18,6 +18,9 @@ _REGISTRARS = [
 
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="mrjax", description=__doc__)
+    parser.add_argument("--no-compile-cache", action="store_true",
+                        help="do not keep compiled kernels on disk (default: JAX's persistent compilation cache in "
+                             "$MRJAX_COMPILE_CACHE or ~/.cache/mrjax/xla; MRJAX_COMPILE_CACHE=0 also disables it)")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     for mod_name in _REGISTRARS:
         try:
@@ -36,6 +39,9 @@ def main(argv: list[str] | None = None) -> int:
     if not getattr(args, "func", None):
         parser.print_help()
         return 2
+    from mrjax._cache import cache_from_env
+
+    cache_from_env(disabled=args.no_compile_cache)
     return int(args.func(args) or 0)
 
 

@@ -8,6 +8,7 @@ import os
 os.environ.setdefault("XLA_FLAGS", "--xla_force_host_platform_device_count=4")
 os.environ.setdefault("MUJOCO_GL", "disable")
 os.environ.setdefault("MPLBACKEND", "Agg")
+os.environ.setdefault("MRJAX_COMPILE_CACHE", "0")  # in-process CLI calls: no persistent cache (tested in a subprocess)
 
 import jax  # noqa: E402
 

@@ -150,7 +150,7 @@ def combination_apply(
         raise InputError(f"wrench_sets: every robot needs at least one grasp, got grasp counts {grid}")
     mesh = _devices_mesh() if shard else None
     n_dev = 1 if mesh is None else mesh.devices.size
-    chunk = min(int(chunk_size), total)
+    chunk = call_size(total, int(chunk_size))
     chunk = int(math.ceil(chunk / n_dev) * n_dev)
     lam = _lam_args(torque_scale, ws_list[0].w.dtype)
     fn = _chunk_fn(kernel, len(ws_list), mesh)
@@ -158,21 +158,42 @@ def combination_apply(
     outs = []
     for start in range(0, total, chunk):
         flat = np.arange(start, start + chunk)
-        flat = np.where(flat < total, flat, 0)
+        live = flat < total
+        flat = np.where(live, flat, 0)
         if combos is None:
             idx = np.stack([(flat // int(s)) % g for s, g in zip(strides, grid)], axis=0).astype(np.int32)
         else:
             idx = np.ascontiguousarray(np.asarray(combos, np.int32)[flat].T)
-        idx_dev = jnp.asarray(idx)
+        idx_dev, live_dev = jnp.asarray(idx), jnp.asarray(live)
         if mesh is not None:
-            idx_dev = jax.device_put(idx_dev, jax.sharding.NamedSharding(mesh, jax.sharding.PartitionSpec(None, "b")))
-        res = fn(tuple(ws_list), idx_dev, extra, lam)
+            P = jax.sharding.PartitionSpec
+            idx_dev = jax.device_put(idx_dev, jax.sharding.NamedSharding(mesh, P(None, "b")))
+            live_dev = jax.device_put(live_dev, jax.sharding.NamedSharding(mesh, P("b")))
+        res = fn(tuple(ws_list), idx_dev, live_dev, extra, lam)
         n_valid = min(chunk, total - start)
         outs.append(jax.tree_util.tree_map(lambda a: np.asarray(a)[:n_valid], res))
     cat = jax.tree_util.tree_map(lambda *xs: np.concatenate(xs, axis=0), *outs)
     if combos is not None:
         return cat
     return jax.tree_util.tree_map(lambda a: a.reshape(grid + a.shape[1:]), cat)
+
+
+#: Combinations per kernel call on a CPU (at most ``chunk_size``): one fixed shape for every table, its first
+#: pass and its recomputes, whatever the grasp counts, so one compilation per kernel serves them all (an XLA
+#: compile of a search kernel costs 5-10 s on a CPU core; the searches run one after the other there, so the
+#: empty padding problems, which stop at once, cost next to nothing).
+CPU_TABLE_CHUNK = 1024
+
+
+def call_size(n: int, chunk_size: int) -> int:
+    """Kernel batch for ``n`` combinations: :data:`CPU_TABLE_CHUNK` (capped at ``chunk_size``) on a CPU; on
+    accelerators ``chunk_size`` when ``n`` exceeds it, else :func:`mrjax.quality._epsilon.padded_size` (a power
+    of two). Calls are padded with empty (all-masked) problems, so few shapes are compiled."""
+    from mrjax.quality._epsilon import padded_size
+
+    if jax.default_backend() == "cpu":
+        return min(int(chunk_size), CPU_TABLE_CHUNK)
+    return int(chunk_size) if n >= chunk_size else padded_size(n, chunk_size)
 
 
 def sorted_combinations(n_grasps: int, n_robots: int) -> np.ndarray:
@@ -209,27 +230,31 @@ def _chunk_fn(kernel, n_robots: int, mesh=None):
     ``mask (B, W)``, ``contact_index (W,)``; with several devices it runs on
     each device's shard of the chunk (``shard_map``), otherwise the
     single-problem kernel is vmapped (and partitioned by the compiler).
+    The evaluator takes ``(ws_tuple, idx (N, B), live (B,), extra, lam)``;
+    combinations with ``live`` False are evaluated as empty wrench sets (padding).
     """
     batched = getattr(kernel, "batched", False)
     key = (kernel, n_robots, mesh if batched else None)
     fn = _CHUNK_CACHE.get(key)
     if fn is None:
 
-        def one(ws_tuple, idx_col, extra, lam):
+        def one(ws_tuple, idx_col, live, extra, lam):
             w, mask, cidx = _combine(ws_tuple, [idx_col[r] for r in range(n_robots)], *lam)
-            return kernel(w, mask, cidx, extra)
+            return kernel(w, mask & live, cidx, extra)
 
-        def many(ws_tuple, idx, extra, lam):
+        def many(ws_tuple, idx, live, extra, lam):
             w, mask, cidx = jax.vmap(lambda col: _combine(ws_tuple, [col[r] for r in range(n_robots)], *lam), in_axes=1)(idx)
-            return kernel(w, mask, cidx[0], extra)
+            return kernel(w, mask & live[:, None], cidx[0], extra)
 
         if not batched:
-            fn = jax.jit(lambda ws_tuple, idx, extra, lam: jax.vmap(lambda col: one(ws_tuple, col, extra, lam), in_axes=1)(idx))
+            fn = jax.jit(lambda ws_tuple, idx, live, extra, lam: jax.vmap(
+                lambda col, lv: one(ws_tuple, col, lv, extra, lam), in_axes=(1, 0))(idx, live))
         elif mesh is None:
             fn = jax.jit(many)
         else:
             P = jax.sharding.PartitionSpec
-            fn = jax.jit(jax.shard_map(many, mesh=mesh, in_specs=(P(), P(None, "b"), P(), P()), out_specs=P("b"), check_vma=False))
+            fn = jax.jit(jax.shard_map(many, mesh=mesh, in_specs=(P(), P(None, "b"), P("b"), P(), P()), out_specs=P("b"),
+                                       check_vma=False))
         _CHUNK_CACHE[key] = fn
     return fn
 
@@ -297,11 +322,18 @@ def _kernel(kind: str, norm: str, n_contacts: int, buffers, signed: bool, slots=
     elif eps_slots < 0:
 
         def k(w, mask, cidx, U):
-            # the whole chunk, one search after the other: each stops at its own step count
-            r = lax.map(lambda ab: epsilon_kernel(ab[0], ab[1], cidx, U, n_contacts=n_contacts, norm=norm,
-                                                  buffers=search_buffers(buffers, sequential=True)), (w, mask))
-            return {"value": r.value, "force_closure": r.force_closure, "certified": r.certified,
-                    "lost": r.lost_precision}
+            # the whole chunk, one search after the other: each stops at its own step count; an empty set
+            # (padding, or a grasp without contacts) skips the search: 0, not force closure, certified
+            def solve(ab):
+                r = epsilon_kernel(ab[0], ab[1], cidx, U, n_contacts=n_contacts, norm=norm,
+                                   buffers=search_buffers(buffers, sequential=True))
+                return r.value, r.force_closure, r.certified, r.lost_precision
+
+            def empty(ab):
+                return jnp.zeros((), ab[0].dtype), jnp.asarray(False), jnp.asarray(True), jnp.asarray(False)
+
+            v, fc, cert, lost = lax.map(lambda ab: lax.cond(jnp.any(ab[1]), solve, empty, ab), (w, mask))
+            return {"value": v, "force_closure": fc, "certified": cert, "lost": lost}
 
         k.batched = True
     elif eps_slots:
@@ -331,8 +363,8 @@ def _recompute_uncertified(out, ws_list, kind, norm, U, lam, signed, retries, re
     Cells whose search overflowed get the larger buffers; float32 cells whose
     search lost precision (see :mod:`mrjax.quality._epa`) are recomputed in
     float64 with ``retries64``. Reuses the cached chunk evaluator of
-    :func:`_chunk_fn` on the listed cells only, ``chunk_size`` at a time,
-    padded by :func:`mrjax.quality._epsilon.padded_size` (few compiled shapes).
+    :func:`_chunk_fn` on the listed cells only, padded with empty problems to
+    :func:`call_size` (few compiled shapes).
     """
     from mrjax.quality._epsilon import robust
 
@@ -360,8 +392,6 @@ def _retry_cells(out, bad, ws_list, kind, norm, U, lam, retries, chunk_size, slo
     (larger buffers cannot help them). With ``combos`` (``(K, N)``), ``out`` is
     per combination and ``bad`` holds ``(n, 1)`` rows into it.
     """
-    from mrjax.quality._epsilon import padded_size
-
     n_contacts = sum(int(ws.n_contacts) for ws in ws_list)
     for buf in retries:
         sel = np.ones(len(bad), bool) if all_cells else ~out["lost"][tuple(bad.T)]
@@ -370,13 +400,15 @@ def _retry_cells(out, bad, ws_list, kind, norm, U, lam, retries, chunk_size, slo
             break
         fn = _chunk_fn(_kernel(kind, norm, n_contacts, buf, False, slots), len(ws_list))
         cert_all = np.zeros(len(todo), bool)
-        for s in range(0, len(todo), chunk_size):
-            part = todo[s : s + chunk_size]
+        step = call_size(len(todo), chunk_size)
+        for s in range(0, len(todo), step):
+            part = todo[s : s + step]
             n = len(part)
-            size = padded_size(n, chunk_size)
+            size = call_size(n, chunk_size)
             gidx = part if combos is None else combos[part[:, 0]]
             padded = np.concatenate([gidx, np.repeat(gidx[:1], size - n, axis=0)]) if size > n else gidx
-            res = fn(tuple(ws_list), jnp.asarray(padded.T, jnp.int32), U, lam)
+            live = np.arange(size) < n
+            res = fn(tuple(ws_list), jnp.asarray(padded.T, jnp.int32), jnp.asarray(live), U, lam)
             v, fc, cert, lost = (np.asarray(res[key])[:n] for key in ("value", "force_closure", "certified", "lost"))
             cells = tuple(part[cert].T)
             out["value"][cells] = v[cert]
@@ -410,10 +442,12 @@ def _symmetric(ws_list, symmetric) -> bool:
     return True
 
 
-def _single_fc(ws: WrenchSet, chunk_size: int) -> np.ndarray:
-    from mrjax.quality._epsilon import epsilon_info
+def _single_fc(ws: WrenchSet, chunk_size: int, shard: bool = True) -> np.ndarray:
+    """Force closure of each of one robot's grasps (the validity rule of Ch. 3.4), ``(G,)`` bool.
 
-    return np.asarray(epsilon_info(ws, norm="L1", chunk_size=chunk_size).force_closure)
+    Through the single-robot L1 epsilon table (:func:`tuple_table` with one robot), so that it shares its
+    compiled kernels with ``single_table`` (force closure does not depend on the torque scale)."""
+    return np.asarray(tuple_table([ws], "epsilon", torque_scale="own", chunk_size=chunk_size, shard=shard).force_closure)
 
 
 def tuple_table(
@@ -516,9 +550,11 @@ def tuple_table(
         )
     valid = np.ones(out["value"].shape, dtype=bool)
     fcs: dict = {}
+    if len(ws_list) == 1 and kind == "epsilon" and norm == "L1":
+        fcs[id(ws_list[0])] = out["force_closure"]  # the table is the force-closure test itself
     for r, ws in enumerate(ws_list):
         if id(ws) not in fcs:
-            fcs[id(ws)] = _single_fc(ws, chunk_size)
+            fcs[id(ws)] = _single_fc(ws, chunk_size, shard)
         fc_r = fcs[id(ws)]
         shape = [1] * len(ws_list)
         shape[r] = -1
