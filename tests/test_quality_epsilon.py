@@ -417,3 +417,21 @@ def test_work_queue_path_matches_qhull():
     np.testing.assert_allclose(np.asarray(g_q), np.asarray(g_k), atol=1e-9)
     with pytest.raises(InputError, match="slots"):
         mq.epsilon_info(ws, slots=-1)
+
+
+def test_staged_and_unstaged_passes_agree(monkeypatch):
+    # small CPU batches start with DEFAULT_BUFFERS (staged_passes); the staged path (small buffers with an
+    # iteration cap first, retries on the rest) must give the same exact values and verdicts, and both qhull's
+    rng = np.random.default_rng(12)
+    P, N, MU = _grasps(rng, 96, 6)
+    ws = mq.primitive_wrenches(mq.ContactSet.create(P, N, MU), n_edges=8)
+    assert eps_mod.staged_passes(96) == eps_mod.RETRY_BUFFERS
+    unstaged = mq.epsilon_info(ws)
+    monkeypatch.setattr(eps_mod, "CPU_UNSTAGED_MAX", 0)
+    assert eps_mod.staged_passes(96)[:2] == eps_mod.FIRST_PASSES
+    staged = mq.epsilon_info(ws)
+    assert int(np.max(np.asarray(unstaged.n_iter))) > eps_mod.FIRST_PASSES[0].iter_cap  # the cap was hit: retried
+    ref = np.array([qhull_epsilon(w)[0] for w in np.asarray(ws.w)])
+    for r in (unstaged, staged):
+        np.testing.assert_allclose(np.asarray(r.value), ref, atol=1e-9, rtol=0)
+        assert np.array_equal(np.asarray(r.force_closure), ref > 0)

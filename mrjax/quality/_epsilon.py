@@ -51,12 +51,25 @@ FIRST_PASSES = (
 )
 #: Then DEFAULT_BUFFERS, 2x and 4x larger ones, without a cap.
 RETRY_BUFFERS = (DEFAULT_BUFFERS, DEFAULT_BUFFERS.scaled(2), DEFAULT_BUFFERS.scaled(4))
+#: On a CPU the searches run one after the other (each stops at its own step count), so the small first passes
+#: save little per search (measured, 1,600 random pair sets, float32, one core: 640 / 594 / 700 us per set with
+#: FIRST_PASSES[0] / FIRST_PASSES[1] / DEFAULT_BUFFERS) but each costs one more compilation (5-10 s there):
+#: batches of at most this many problems start with DEFAULT_BUFFERS on a CPU (:func:`staged_passes`).
+CPU_UNSTAGED_MAX = 16384
 #: Smallest batch of a search on an accelerator (recomputes of a few problems are padded to it): fewer distinct
 #: sizes mean fewer compilations; a lock-step batch this small is expected to cost about as much as one of 8 on a
 #: GPU (not measured yet: the H100 end-to-end run spent ~14 s outside its tables, unattributed).
 MIN_ACCEL_BATCH = 4096
 #: Horizon tiers of searches run one after the other (a sequential map; see :class:`Buffers`).
 SEQUENTIAL_TIERS = (32, 64)
+
+
+def staged_passes(n_problems: int) -> tuple:
+    """Buffers of the eager passes for ``n_problems`` problems, first to last (each later one on the problems the
+    earlier left uncertified): :data:`FIRST_PASSES` then :data:`RETRY_BUFFERS`; on a CPU, batches of at most
+    :data:`CPU_UNSTAGED_MAX` problems skip the first passes (fewer compilations, see there)."""
+    small = jax.default_backend() == "cpu" and int(n_problems) <= CPU_UNSTAGED_MAX
+    return (() if small else tuple(FIRST_PASSES)) + tuple(RETRY_BUFFERS)
 
 
 def search_buffers(buffers: Buffers, sequential: bool = False) -> Buffers:
@@ -349,7 +362,8 @@ def epsilon_info(
     """Exact epsilon (3.16) with diagnostics, over any batch shape.
 
     Eagerly, problems are solved in chunks of ``chunk_size`` with small
-    buffers and an iteration cap first (:data:`FIRST_PASSES`); any problem
+    buffers and an iteration cap first (:data:`FIRST_PASSES`; not for small
+    batches on a CPU, see :func:`staged_passes`); any problem
     left uncertified is recomputed with larger buffers (:data:`RETRY_BUFFERS`), and :class:`NotCertifiedError` is raised if even the largest
     fail; float32 problems whose search lost precision (rare, see
     :mod:`mrjax.quality._epa`) are recomputed in float64 (a scoped context)
@@ -405,9 +419,9 @@ def epsilon_info(
         if int(slots) < 0:
             raise InputError(f"slots: expected an int >= 0, got {slots!r}")
         kw["slots"] = int(slots)
-        first = buffers or FIRST_PASSES[0]
+        staged = (buffers,) + tuple(RETRY_BUFFERS) if buffers else staged_passes(w.shape[0])
+        first, larger = staged[0], staged[1:]
         r = _run_chunks(w, mask, cidx, gv, buffers=first, chunk=chunk, **kw)
-        larger = (() if buffers else FIRST_PASSES[1:]) + tuple(RETRY_BUFFERS)
         if buffers and not first.iter_cap:  # only buffers larger than the caller's first pass
             larger = tuple(b for b in larger if b.fmax > first.fmax or b.hmax > first.hmax)
         # larger buffers for the searches that overflowed; those that lost precision go further below

@@ -488,7 +488,8 @@ def tuple_table(
         buffers: EPA buffers of the first pass; uncertified cells are
             recomputed with 2x and 4x larger ones. Default: the staged passes
             of :func:`mrjax.quality.epsilon_info` (small buffers with an
-            iteration cap, then larger ones, only on the cells left uncertified).
+            iteration cap, then larger ones, only on the cells left uncertified;
+            :func:`mrjax.quality._epsilon.staged_passes`).
         shard: shard each chunk over all devices present.
         slots: epsilon metrics: ``> 0`` runs each chunk's searches through a
             work queue of that many lanes, ``0`` in a lock-step vmap. Default:
@@ -514,7 +515,7 @@ def tuple_table(
     >>> mq.pair_table(ws, ws).shape
     (2, 2)
     """
-    from mrjax.quality._epsilon import FIRST_PASSES, RETRY_BUFFERS
+    from mrjax.quality._epsilon import RETRY_BUFFERS, staged_passes
 
     ws_list = _as_list(wrench_sets)
     _check_torque_scale(torque_scale)
@@ -526,11 +527,14 @@ def tuple_table(
         retries = (buffers.scaled(2), buffers.scaled(4))
         retries64 = (buffers,) + retries
     else:
-        buffers, retries = FIRST_PASSES[0], FIRST_PASSES[1:] + tuple(RETRY_BUFFERS)
         retries64 = tuple(RETRY_BUFFERS)
+    combos = sorted_combinations(int(ws_list[0].w.shape[0]), len(ws_list)) if _symmetric(ws_list, symmetric) else None
+    if not buffers:
+        n_cells = len(combos) if combos is not None else int(np.prod([int(ws.w.shape[0]) for ws in ws_list]))
+        staged = staged_passes(n_cells)
+        buffers, retries = staged[0], staged[1:]
     n_contacts = sum(int(ws.n_contacts) for ws in ws_list)
     kern = _kernel(kind, norm, n_contacts, buffers, signed, slots)
-    combos = sorted_combinations(int(ws_list[0].w.shape[0]), len(ws_list)) if _symmetric(ws_list, symmetric) else None
     out = combination_apply(kern, ws_list, U, torque_scale=torque_scale, chunk_size=chunk_size, shard=shard,
                             combos=combos)
     out = {k: np.array(v) for k, v in out.items()}
