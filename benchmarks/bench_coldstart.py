@@ -4,14 +4,14 @@ The workload is one hand pair of the pipeline experiments (Ch. 5.2, Exp. 3):
 Barrett and Jaco on household object 5, n hypotheses each, closed with MuJoCo
 C, then ``mco.quality_tables`` (ε single tables, own-embodiment pair tables,
 the true pair table, validity, hand-hand collisions). Each row runs in its own
-child process, so nothing compiled is shared unless the row says so:
+child process, so nothing compiled is shared unless the row says so: (1) a
+fresh process, no persistent cache: compile + compute; (2) the same process a
+second time (every kernel compiled): compute only; (3) a fresh process with
+JAX's persistent compilation cache filled by row 1
+(``mrjax.enable_compilation_cache``, which the ``mrjax`` command line turns
+on; executables that compiled in under 1 s are not cached).
 
-1. a fresh process, no persistent cache: compile + compute;
-2. the same process a second time (every kernel compiled): compute only;
-3. a fresh process with JAX's persistent compilation cache filled by row 1
-   (``mrjax.enable_compilation_cache``, which the ``mrjax`` command line turns on).
-
-Also reported: the number of XLA compilations and their total time in row 1
+Also reported: the number of XLA backend compilations and their total time
 (JAX's monitoring events). Ratios are against row 1 of the same run.
 """
 
@@ -82,7 +82,7 @@ def run(quick: bool) -> dict:
              figure=cold["tables_again"], unit="s", baseline=base, ratio=base / cold["tables_again"]),
         dict(what=f"{what}, fresh process, persistent compilation cache filled by the first row", size=size,
              dtype=warm["dtype"], figure=warm["tables_first"], unit="s", baseline=base,
-             ratio=base / warm["tables_first"], compiles=warm["compiles"]),
+             ratio=base / warm["tables_first"], compiles=warm["compiles"], compile_s=round(warm["compile_s"], 2)),
     ]
     return {"title": "Cold start: compilation vs computation of the first exact tables", "rows": rows,
             "notes": (__doc__.split("\n\n")[1].replace("\n", " ") + f" Closing (MuJoCo C, both hands, includes "

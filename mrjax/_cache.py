@@ -1,12 +1,12 @@
 """Opt-in persistent XLA compilation cache (JAX's own), for notebooks and the ``mrjax`` command line.
 
 Why: the exact search kernels of :mod:`mrjax.quality` take 5-10 s each to
-compile on a CPU core, and a table needs several (the staged buffers of its
-passes, one robot count each), so a fresh process spends most of a small
-table's time compiling (measured: 70 s of a 72 s two-hand table with 12
-hypotheses). JAX can keep compiled executables on disk and reuse them in the
-next process; a cached kernel loads in about 2 s instead of 13 s (measured on
-one CPU core). The library never turns this on by itself (it changes global
+compile on a CPU core, and a table needs several (one per buffer size that
+its passes use and per robot count), so a fresh process spends most of a
+small table's time compiling (measured: 41 s of 45 s for one hand pair's
+tables with 12 hypotheses each, ``python -m benchmarks coldstart``). JAX can
+keep compiled executables on disk and reuse them in the next process (the
+same tables: 9.2 s). The library never turns this on by itself (it changes global
 JAX config); :func:`enable_compilation_cache` does it on request, and the
 ``mrjax`` command line calls it unless told not to (``--no-compile-cache`` or
 ``MRJAX_COMPILE_CACHE=0``).

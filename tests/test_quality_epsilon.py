@@ -435,3 +435,31 @@ def test_staged_and_unstaged_passes_agree(monkeypatch):
     for r in (unstaged, staged):
         np.testing.assert_allclose(np.asarray(r.value), ref, atol=1e-9, rtol=0)
         assert np.array_equal(np.asarray(r.force_closure), ref > 0)
+
+
+def test_float64_lost_precision_is_joggled():
+    # 144 wrenches of two Barrett grasps (18 contacts) on household object 5 from mrjax's pipeline: eight facets are
+    # exactly coplanar with a support point, and the float64 search loses precision (a horizon facet that cuts
+    # through the polytope) with every buffer size; the eager API then searches the joggled wrenches (qhull's QJ)
+    from pathlib import Path
+
+    from mrjax.quality._epsilon import epsilon_kernel, joggle
+
+    W = np.load(Path(__file__).parent / "data" / "epsilon_lost_precision_f64.npy")
+    assert W.shape == (144, 6) and W.dtype == np.float64
+    cidx = jnp.arange(144) // 8
+    raw = epsilon_kernel(jnp.asarray(W), jnp.ones(144, bool), cidx, None, n_contacts=18, norm="L1",
+                         buffers=eps_mod.RETRY_BUFFERS[-1])
+    assert bool(raw.lost_precision) and not bool(raw.certified)  # the case still needs the joggle
+    ref = qhull_epsilon(W)[0]
+    ws = mq.WrenchSet(w=jnp.asarray(np.stack([W, W])), mask=jnp.ones((2, 144), bool), contact_index=cidx,
+                      torque_scale=jnp.asarray(1.0), n_contacts=18)
+    info = mq.epsilon_info(ws)
+    assert np.all(np.asarray(info.certified)) and np.all(np.asarray(info.force_closure))
+    np.testing.assert_allclose(np.asarray(info.value), ref, atol=1e-9, rtol=0)
+    # the joggle moves no coordinate by more than rel * max|w|, and leaves masked rows alone
+    m = np.ones(144, bool)
+    m[-8:] = False
+    J = joggle(W, m)
+    assert np.max(np.abs(J - W)) <= eps_mod.JOGGLE_REL * np.max(np.abs(W[m])) and np.array_equal(J[~m], W[~m])
+    assert np.array_equal(J, joggle(W, m))  # deterministic

@@ -212,3 +212,24 @@ def test_symmetric_own_tables_match_full_grid_and_qhull(robots):
         mq.pair_table(wss[0], wss[1], symmetric=True)
     with pytest.raises(InputError, match="symmetric"):
         mq.pair_table(w, w, symmetric="yes")
+
+
+def test_table_cell_that_loses_precision_in_float64_is_joggled():
+    # the pipeline's one float64 lost-precision set (see test_quality_epsilon): two robots' 72 wrenches each, a
+    # 1 x 2 pair table whose second robot's grasp 1 is a well-conditioned copy (a control cell)
+    import jax.numpy as jnp
+    from pathlib import Path
+
+    W = np.load(Path(__file__).parent / "data" / "epsilon_lost_precision_f64.npy")
+    a, b = W[:72], W[72:]
+    cidx = jnp.arange(72) // 8
+    ws1 = mq.WrenchSet(w=jnp.asarray(a[None]), mask=jnp.ones((1, 72), bool), contact_index=cidx,
+                       torque_scale=jnp.asarray([1.0]), n_contacts=9)
+    rng = np.random.default_rng(3)
+    b2 = b + 1e-3 * rng.normal(size=b.shape)
+    ws2 = mq.WrenchSet(w=jnp.asarray(np.stack([b, b2])), mask=jnp.ones((2, 72), bool), contact_index=cidx,
+                       torque_scale=jnp.asarray([1.0, 1.0]), n_contacts=9)
+    t = mq.pair_table(ws1, ws2, torque_scale=1.0)
+    assert np.all(np.asarray(t.certified))
+    ref = [_qhull_eps(np.vstack([a, b])), _qhull_eps(np.vstack([a, b2]))]
+    np.testing.assert_allclose(np.asarray(t.value)[0], ref, atol=1e-9, rtol=0)

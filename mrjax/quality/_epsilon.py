@@ -333,17 +333,46 @@ def _uncertified(r, i=0):
     return np.flatnonzero(~np.asarray(r.certified))
 
 
-def _float64_retry(r, bad, w, mask, cidx, gv, *, passes, chunk, **kw):
-    """Recompute problems ``bad`` (flat indices) of a lower-precision batch in float64 and write them into ``r``.
+#: Relative size of the last-resort joggle (see :func:`joggle`).
+JOGGLE_REL = 1e-12
+
+
+def joggle(w, mask, rel: float = JOGGLE_REL, seed: int = 0) -> np.ndarray:
+    """``w`` in float64 plus a deterministic uniform perturbation of at most ``rel * max|w|`` per coordinate.
+
+    The last resort for a search that loses precision even in float64 (seen once in the pipeline's tables,
+    2 Barretts with 18 contacts on household object 5: eight facets exactly coplanar with the new support point
+    let the horizon build a facet that cuts through the polytope), as qhull's ``QJ`` option: on the joggled
+    points the search is exact, and since no point moves by more than ``sqrt(6) * rel * max|w|`` the value is
+    within that of the exact epsilon of the original points (2.9e-13 off qhull's on that set).
+
+    Args:
+        w: ``(..., W, 6)`` wrenches; mask ``(..., W)``: masked-out rows are left as they are.
+        rel: perturbation relative to the largest ``|w|`` of each leading problem.
+        seed: generator seed (deterministic results).
+    """
+    w = np.asarray(w, np.float64)
+    m = np.asarray(mask, bool)[..., None]
+    scale = np.max(np.abs(np.where(m, w, 0.0)), axis=(-2, -1), keepdims=True)
+    noise = np.random.default_rng(seed).uniform(-1.0, 1.0, size=w.shape)
+    return np.where(m, w + rel * scale * noise, w)
+
+
+def _float64_retry(r, bad, w, mask, cidx, gv, *, passes, chunk, jog=False, **kw):
+    """Recompute problems ``bad`` (flat indices) of a batch in float64 and write them into ``r``.
 
     A float32 search can lose precision on a nearly flat facet (it then stops
     uncertified, see :mod:`mrjax.quality._epa`); the float64 search of the same
     wrenches (exact conversions) gives the certified value, rounded back to the
-    input dtype. Runs in a scoped float64 context; global config is untouched.
+    input dtype. ``jog``: search the :func:`joggle`-d wrenches instead (the last
+    resort for searches that lose precision in float64 too). Runs in a scoped
+    float64 context; global config is untouched.
     """
     dtype = w.dtype
     with float64_scope():
         w64, m64, g64, r64 = as_float64((w[bad], mask[bad], gv, jax.tree.map(lambda a: a[bad], r)))
+        if jog:
+            w64 = jnp.asarray(joggle(w64, m64))
         r64 = _recompute(r64, w64, m64, cidx, g64, passes=passes, pick=_uncertified, chunk=chunk, **kw)
         rr = jax.tree.map(lambda a: np.asarray(a), r64)
     rr = jax.tree.map(lambda a: a.astype(dtype) if np.issubdtype(a.dtype, np.floating) else a, rr)
@@ -438,6 +467,10 @@ def epsilon_info(
         bad = _uncertified(r)
         if bad.size and w.dtype.itemsize < 8:
             r = _float64_retry(r, bad, w, mask, cidx, gv, passes=robust(RETRY_BUFFERS), chunk=chunk, **kw)
+            bad = _uncertified(r)
+        lost = bad[np.asarray(r.lost_precision)[bad]]
+        if lost.size:  # lost precision in float64 too: joggled wrenches (see joggle)
+            r = _float64_retry(r, lost, w, mask, cidx, gv, passes=robust(RETRY_BUFFERS), chunk=chunk, jog=True, **kw)
             bad = _uncertified(r)
         if bad.size:
             why = "lost precision" if bool(np.any(np.asarray(r.lost_precision)[bad])) else "overflowed"

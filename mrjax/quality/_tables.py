@@ -20,6 +20,7 @@ Torque scale for a combination (``torque_scale=``):
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 import math
 from typing import Callable, Sequence
@@ -380,7 +381,17 @@ def _recompute_uncertified(out, ws_list, kind, norm, U, lam, signed, retries, re
         # float32 searches that lost precision (see mrjax.quality._epa): the same cells in float64
         with float64_scope():
             ws64, U64, lam64 = as_float64((list(ws_list), U, lam))
-            _retry_cells(out, bad, ws64, kind, norm, U64, lam64, robust(retries64), chunk_size, slots, all_cells=True,
+            bad = _retry_cells(out, bad, ws64, kind, norm, U64, lam64, robust(retries64), chunk_size, slots,
+                               all_cells=True, combos=combos)
+    lost = bad[out["lost"][tuple(bad.T)]] if bad.size else bad
+    if lost.size:
+        # lost precision in float64 too: the robots' wrenches joggled (mrjax.quality._epsilon.joggle)
+        from mrjax.quality._epsilon import joggle
+
+        with float64_scope():
+            ws64, U64, lam64 = as_float64((list(ws_list), U, lam))
+            wsj = [dataclasses.replace(ws, w=jnp.asarray(joggle(ws.w, ws.mask, seed=r))) for r, ws in enumerate(ws64)]
+            _retry_cells(out, lost, wsj, kind, norm, U64, lam64, robust(retries64), chunk_size, slots, all_cells=True,
                          combos=combos)
     return out
 
