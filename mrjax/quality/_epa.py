@@ -44,7 +44,9 @@ Algorithm (expanding polytope with certification):
   horizon ridge and a point barely beyond it is so flat that its plane is
   wrong by more than ``tau`` -- seen in float32 (2 of 4,096 benchmark sets,
   which the old duplicate-vertex stop certified with values 0.016 and 0.13
-  too low), never in float64 so far.
+  too low), and once in float64 (eight facets exactly coplanar with the
+  support point; the eager API then searches joggled wrenches, see
+  :func:`mrjax.quality._epsilon.joggle`).
 
 Every step adds a new vertex of ``P``, so the loop terminates after at most
 ``vmax - 7`` additions.

@@ -396,7 +396,9 @@ def epsilon_info(
     left uncertified is recomputed with larger buffers (:data:`RETRY_BUFFERS`), and :class:`NotCertifiedError` is raised if even the largest
     fail; float32 problems whose search lost precision (rare, see
     :mod:`mrjax.quality._epa`) are recomputed in float64 (a scoped context)
-    and rounded back. Under ``jit``/``grad`` (traced inputs) one vmapped pass with
+    and rounded back, and problems that lose precision in float64 too (seen
+    once) on joggled wrenches (:func:`joggle`, within ``sqrt(6) * 1e-12 *
+    max|w|`` of exact). Under ``jit``/``grad`` (traced inputs) one vmapped pass with
     ``buffers`` (default :data:`SAFE_BUFFERS`, twice the measured maxima) runs; uncertified entries keep
     ``certified=False`` with a lower bound and a ``RuntimeWarning`` is issued.
 
