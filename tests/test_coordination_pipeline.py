@@ -123,3 +123,22 @@ def test_cli_pipeline_is_default():
     a = ap.parse_args(["experiment", "1"])
     assert not a.synthetic and a.backend == "mujoco"
     assert ap.parse_args(["experiment", "3", "--backend", "mjx", "--synthetic"]).backend == "mjx"
+
+
+def test_identical_hands_give_an_exactly_symmetric_true_table(provider):
+    # two Barretts given the same closed GraspSet: the union (3.21) does not depend on the robots' order, so the
+    # true table is exactly symmetric, equals robot 1's own-embodiment table where that is feasible, and matches
+    # qhull cell by cell
+    t = provider("household5", ["barrett", "barrett"], N)
+    g = provider.grasps("household5", "barrett", N)
+    true = np.asarray(t.true)
+    np.testing.assert_array_equal(true, true.T)
+    feas = np.asarray(t.own_feasible[0][0])
+    np.testing.assert_array_equal(true[feas], np.asarray(t.own[0][0])[feas])  # the own table where it is feasible
+    for x in range(g.n):
+        for y in range(x, g.n):
+            wa, pa = _raw_wrenches(g, x)
+            wb, pb = _raw_wrenches(g, y)
+            w = np.concatenate([wa, wb])
+            w[:, 3:] /= np.linalg.norm(np.concatenate([pa, pb]), axis=-1).max()
+            assert float(true[x, y]) == pytest.approx(_qhull_eps(w), abs=1e-7), (x, y)

@@ -415,7 +415,13 @@ def quality_tables(
         hands = [load_hand(g.embodiment) for g in gs]
     if len(hands) != n:
         raise InputError(f"hands: expected {n} hand models, got {len(hands)}")
-    ws = [primitive_wrenches(g.contacts, n_edges=n_edges) for g in gs]
+    # robots given the same GraspSet (identical hands with the same hypotheses) share one WrenchSet, so the
+    # true table is computed as symmetric (sorted combinations, mirrored: (x, y) and (y, x) exactly equal)
+    ws_of: dict = {}
+    for g in gs:
+        if id(g) not in ws_of:
+            ws_of[id(g)] = primitive_wrenches(g.contacts, n_edges=n_edges)
+    ws = [ws_of[id(g)] for g in gs]
     ok = [np.asarray(g.ok, dtype=bool) for g in gs]
     single, valid = [], []
     for i in range(n):
