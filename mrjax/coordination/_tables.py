@@ -435,7 +435,10 @@ def quality_tables(
         c_ii = np.asarray(hand_collisions(hands[i], gs[i], hands[i], gs[i], obj))
         tabs, feas = [], []
         for m in range(2, n + 1):
-            tm = tuple_table([ws[i]] * m, metric, torque_scale=torque_scale)
+            if m == n and all(w is ws[i] for w in ws):
+                tm = true  # every robot has this robot's grasp set: the own table is the (symmetric) true table
+            else:
+                tm = tuple_table([ws[i]] * m, metric, torque_scale=torque_scale)
             g = gs[i].n
             idx = np.indices((g,) * m)
             f = np.ones((g,) * m, dtype=bool)

@@ -367,7 +367,7 @@ def _recompute_uncertified(out, ws_list, kind, norm, U, lam, signed, retries, re
     :func:`_chunk_fn` on the listed cells only, padded with empty problems to
     :func:`call_size` (few compiled shapes).
     """
-    from mrjax.quality._epsilon import robust
+    from mrjax.quality._epsilon import joggle, robust
 
     bad = np.argwhere(~np.asarray(out["certified"]))
     if bad.size == 0 or (kind == "q" and signed):
@@ -377,19 +377,19 @@ def _recompute_uncertified(out, ws_list, kind, norm, U, lam, signed, retries, re
         # searches that lost precision with the accelerators' cofactor planes: Gram-Schmidt ones
         bad = _retry_cells(out, bad, ws_list, kind, norm, U, lam, robust(retries64), chunk_size, slots, all_cells=True,
                            combos=combos)
-    if bad.size and ws_list[0].w.dtype.itemsize < 8:
-        # float32 searches that lost precision (see mrjax.quality._epa): the same cells in float64
-        with float64_scope():
-            ws64, U64, lam64 = as_float64((list(ws_list), U, lam))
+    f32 = ws_list[0].w.dtype.itemsize < 8
+    if not bad.size or not (f32 or out["lost"][tuple(bad.T)].any()):
+        return out
+    # one float64 scope and one conversion for both retries below
+    with float64_scope():
+        ws64, U64, lam64 = as_float64((list(ws_list), U, lam))
+        if f32:
+            # float32 searches that lost precision (see mrjax.quality._epa): the same cells in float64
             bad = _retry_cells(out, bad, ws64, kind, norm, U64, lam64, robust(retries64), chunk_size, slots,
                                all_cells=True, combos=combos)
-    lost = bad[out["lost"][tuple(bad.T)]] if bad.size else bad
-    if lost.size:
-        # lost precision in float64 too: the robots' wrenches joggled (mrjax.quality._epsilon.joggle)
-        from mrjax.quality._epsilon import joggle
-
-        with float64_scope():
-            ws64, U64, lam64 = as_float64((list(ws_list), U, lam))
+        lost = bad[out["lost"][tuple(bad.T)]] if bad.size else bad
+        if lost.size:
+            # lost precision in float64 too: the robots' wrenches joggled (mrjax.quality._epsilon.joggle)
             wsj = [dataclasses.replace(ws, w=jnp.asarray(joggle(ws.w, ws.mask, seed=r))) for r, ws in enumerate(ws64)]
             _retry_cells(out, lost, wsj, kind, norm, U64, lam64, robust(retries64), chunk_size, slots, all_cells=True,
                          combos=combos)
