@@ -249,3 +249,31 @@ def test_dual_chain_queue_onehot_indexing_is_exact():
     np.testing.assert_array_equal(np.asarray(one.iterations), np.asarray(ref.iterations))
     np.testing.assert_array_equal(np.asarray(one.objective), np.asarray(ref.objective))
     assert {LP_OPTIMAL, LP_INFEASIBLE} <= set(np.asarray(ref.status).ravel().tolist())
+
+
+def test_dual_chain_ends_an_optimal_lp_without_a_step_of_its_own():
+    """An LP whose basis is optimal is recorded at the start of the next pivot's step (no step of its own).
+
+    R identical right-hand sides: after the first LP's p pivots every later LP is optimal at once, and each
+    step ends two of them (one before its pivot search, one in it), so the chain takes p + ceil(R / 2) steps
+    (it took p + R when every end had a step of its own), with the objective HiGHS gives for each."""
+    from jax import lax
+
+    from mrjax.quality._lp import _chain_init, _chain_shape, _chain_step, _ChainStatic
+
+    rng = np.random.default_rng(5)
+    m, n, R = 6, 30, 5
+    A = rng.normal(size=(m, n))
+    c = rng.random(n) + 0.1
+    b = A @ (rng.random(n) * (rng.random(n) < 0.3))
+    B = np.repeat(b[:, None], R, axis=1)
+    for dynamic in (True, False):
+        st = _ChainStatic(*_chain_shape(c, A, B, None), 8, False, dynamic)
+        consts, s0 = _chain_init(jnp.asarray(c), jnp.asarray(A), jnp.asarray(B), None, st)
+        s, steps = lax.while_loop(lambda x: x[0].k < R, lambda x: (_chain_step(consts, x[0], st), x[1] + 1), (s0, 0))
+        pivots = int(s.it)
+        assert pivots >= m  # every free artificial leaves the basis
+        assert int(steps) == pivots + (R + 1) // 2, (int(steps), pivots)
+        _, ref = _highs(c, A, b, np.ones(n, bool))
+        assert np.asarray(s.status).tolist() == [LP_OPTIMAL] * R
+        np.testing.assert_allclose(np.asarray(s.obj), ref, rtol=1e-9)
