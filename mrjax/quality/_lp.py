@@ -47,6 +47,7 @@ import functools
 from typing import Callable, NamedTuple, Optional
 
 import jax
+import jax.scipy.linalg
 import jax.numpy as jnp
 import jax_dataclasses as jdc
 from jax import lax
@@ -701,12 +702,14 @@ def verify_basis(c, A, b, basis, col_mask=None):
     dtype = A.dtype
     if col_mask is None:
         col_mask = jnp.ones((n,), bool)
-    ones = jnp.ones((m,), dtype)
-    obj, xb = objective_from_basis(c, A, b, basis, ones)
     A_ext = jnp.concatenate([A, jnp.eye(m, dtype=dtype)], axis=1)
     c_ext = jnp.concatenate([c, jnp.zeros((m,), c.dtype)])
-    Bb = lax.stop_gradient(A_ext[:, basis])
-    y = jnp.linalg.solve(Bb.T, lax.stop_gradient(c_ext[basis]))
+    cb = c_ext[basis]
+    # one LU factorisation of B for both x_B = B^-1 b and y = B^-T c_B
+    lu = jax.scipy.linalg.lu_factor(A_ext[:, basis])
+    xb = jax.scipy.linalg.lu_solve(lu, b)
+    obj = jnp.dot(cb, xb)
+    y = jax.scipy.linalg.lu_solve(lax.stop_gradient(lu), lax.stop_gradient(cb), trans=1)
     d = lax.stop_gradient(c) - lax.stop_gradient(A).T @ y
     eps = jnp.finfo(dtype).eps
     sa = jnp.maximum(jnp.max(jnp.abs(lax.stop_gradient(A))), 1.0)
