@@ -113,3 +113,14 @@ def test_convex_split_of_a_non_convex_part():
     assert total < 0.5 * one_hull and total >= obj.volume * 0.99
     pts, _ = trimesh.sample.sample_surface(obj.mesh, 2000, seed=4)
     assert points_in_hulls(pts, parts, tol=1e-3).mean() > 0.995
+
+
+def test_remeshed_surface_warns_when_the_boolean_union_comes_back_simplified(monkeypatch):
+    """manifold3d >= 4 merges coplanar triangles of a union; the scanned surface would then be slivers: warn."""
+    from mrjax.models import _scan
+
+    obj = load_object("table_1.9kg")
+    coarse = trimesh.boolean.union([p.mesh() for p in obj.primitives], engine="manifold")  # what a simplified union looks like
+    monkeypatch.setattr(_scan.trimesh.boolean, "union", lambda parts, engine=None: coarse)
+    with pytest.warns(RuntimeWarning, match="manifold3d"):
+        _scan.remeshed_surface(obj, 0.05)
