@@ -7,7 +7,7 @@
 #   a name "pin-X" runs benchmark X pinned to one core of the host CPU (latency runs: control, coordination)
 # Carry the wheels in .whl (py3.12 manylinux, see the device README): mujoco, mujoco-core,
 # mujoco-studio, mujoco-mjx, trimesh, jax_dataclasses, optax, chex, etils, absl-py, glfw, pyopengl,
-# manifold3d (objects' convex parts; bench offline) and quadprog (bench control's QP baseline).
+# manifold3d < 4 (objects' convex parts; bench offline; see pyproject.toml) and quadprog (bench control's QP baseline).
 set -u
 cd "$(dirname "$0")/.."
 if ls .whl/*.whl >/dev/null 2>&1; then
