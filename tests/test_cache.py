@@ -63,7 +63,18 @@ def test_cli_environment_switch(tmp_path):
     assert _child("disabled", tmp_path, env_value=str(d))["path"] is None
 
 
-def test_bad_arguments(tmp_path):
+@pytest.fixture
+def no_session_cache():
+    """The test session's own cache (tests/conftest.py) unset, so that the helper checks its arguments."""
+    import jax
+
+    saved = jax.config.jax_compilation_cache_dir
+    jax.config.update("jax_compilation_cache_dir", None)
+    yield
+    jax.config.update("jax_compilation_cache_dir", saved)
+
+
+def test_bad_arguments(tmp_path, no_session_cache):
     f = tmp_path / "file"
     f.write_text("x")
     with pytest.raises(InputError, match="path"):

@@ -341,6 +341,13 @@ def solve_lp_batch(c, A, b, col_mask=None, *, max_iter: Optional[int] = None, de
     return jax.tree_util.tree_map(lambda a: a.reshape(batch + a.shape[1:]), sol)
 
 
+def _extended(c, A, row_sign=None):
+    """``[A | diag(row_sign)]`` (identity when None) and ``[c | 0]``: the artificial columns of a basis."""
+    m = A.shape[0]
+    art = jnp.eye(m, dtype=A.dtype) if row_sign is None else jnp.diag(row_sign).astype(A.dtype)
+    return jnp.concatenate([A, art], axis=1), jnp.concatenate([c, jnp.zeros((m,), c.dtype)])
+
+
 @full_precision
 def objective_from_basis(c, A, b, basis, row_sign):
     """Differentiable optimal objective ``c_B^T B^{-1} b`` from an optimal basis (one problem).
@@ -355,9 +362,7 @@ def objective_from_basis(c, A, b, basis, row_sign):
     Returns:
         ``(objective, x_B)`` with ``x_B`` of shape ``(m,)``.
     """
-    m, n = A.shape
-    A_ext = jnp.concatenate([A, jnp.diag(row_sign).astype(A.dtype)], axis=1)
-    c_ext = jnp.concatenate([c, jnp.zeros((m,), c.dtype)])
+    A_ext, c_ext = _extended(c, A, row_sign)
     B = A_ext[:, basis]
     xb = jnp.linalg.solve(B, b)
     return jnp.dot(c_ext[basis], xb), xb
@@ -547,8 +552,12 @@ def _chain_step(consts: _ChainConsts, s: _ChainState, st: _ChainStatic) -> _Chai
     # The end of an LP whose basis is already optimal for b_k needs no pivot: it is recorded here and the
     # step goes on with the next right-hand side's first pivot (one step per pivot instead of one more per
     # LP; the same pivots in the same order as ending it in a step of its own).
-    v0 = pick(T[:m, n:], k, 1)
-    opt0 = (k < R) & ~any_free & ~jnp.any(~art & (v0 < -tol.feas)) & ~jnp.any(redundant & (jnp.abs(v0) > tol.feas))
+    def row_state(v):
+        # basic structural variables below 0, and a redundant row (free artificial stuck at 0) with a non-zero value
+        return ~art & (v < -tol.feas), jnp.any(redundant & (jnp.abs(v) > tol.feas))
+
+    neg0, bad0 = row_state(pick(T[:m, n:], k, 1))
+    opt0 = (k < R) & ~any_free & ~jnp.any(neg0) & ~bad0
     here0 = opt0 & (jnp.arange(R) == k)
     status0 = jnp.where(here0, LP_OPTIMAL, s.status)
     obj0 = jnp.where(here0, -pick(T[m, n:], k, 0), s.obj)
@@ -558,8 +567,8 @@ def _chain_step(consts: _ChainConsts, s: _ChainState, st: _ChainStatic) -> _Chai
     itk = jnp.where(opt0, 0, itk)
     ndeg = jnp.where(opt0, 0, ndeg)
     live = k < R
-    v = jnp.where(opt0, pick(T[:m, n:], k, 1), v0)
-    neg = ~art & (v < -tol.feas)
+    v = pick(T[:m, n:], k, 1)  # without opt0, k is unchanged: the column tested above
+    neg, bad = row_state(v)
     bland = ndeg >= st.degenerate_switch
     r_free = jnp.where(bland, jnp.argmax(free), jnp.argmax(jnp.where(free, jnp.abs(v), -1.0)))
     # dual steepest-edge-like pricing: the largest infeasibility relative to its tableau row's norm
@@ -568,8 +577,7 @@ def _chain_step(consts: _ChainConsts, s: _ChainState, st: _ChainStatic) -> _Chai
     r_neg = jnp.where(bland, jnp.argmin(jnp.where(neg, basis, jnp.iinfo(jnp.int32).max)), jnp.argmax(score))
     r = jnp.where(any_free, r_free, r_neg)
     has_row = any_free | jnp.any(neg)
-    # a redundant row (free artificial stuck at 0) with a non-zero value: infeasible for this b_k
-    bad_redundant = live & jnp.any(redundant & (jnp.abs(v) > tol.feas))
+    bad_redundant = live & bad  # infeasible for this b_k
     row = pick(T[:m, :n], r, 0)
     vr = pick(v, r, 0)
     pos_ok = col_mask & (row > tol.pivot)
@@ -698,12 +706,11 @@ def verify_basis(c, A, b, basis, col_mask=None):
     Returns:
         ``(objective, x_B, ok)``.
     """
-    m, n = A.shape
+    n = A.shape[1]
     dtype = A.dtype
     if col_mask is None:
         col_mask = jnp.ones((n,), bool)
-    A_ext = jnp.concatenate([A, jnp.eye(m, dtype=dtype)], axis=1)
-    c_ext = jnp.concatenate([c, jnp.zeros((m,), c.dtype)])
+    A_ext, c_ext = _extended(c, A)
     cb = c_ext[basis]
     # one LU factorisation of B for both x_B = B^-1 b and y = B^-T c_B
     lu = jax.scipy.linalg.lu_factor(A_ext[:, basis])

@@ -378,7 +378,9 @@ def _recompute_uncertified(out, ws_list, kind, norm, U, lam, signed, retries, re
         bad = _retry_cells(out, bad, ws_list, kind, norm, U, lam, robust(retries64), chunk_size, slots, all_cells=True,
                            combos=combos)
     f32 = ws_list[0].w.dtype.itemsize < 8
-    if not bad.size or not (f32 or out["lost"][tuple(bad.T)].any()):
+    lost_mask = lambda cells: out["lost"][tuple(cells.T)] if cells.size else np.zeros(0, bool)  # noqa: E731
+    in_lost = lost_mask(bad)
+    if not bad.size or not (f32 or in_lost.any()):
         return out
     # one float64 scope and one conversion for both retries below
     with float64_scope():
@@ -387,7 +389,8 @@ def _recompute_uncertified(out, ws_list, kind, norm, U, lam, signed, retries, re
             # float32 searches that lost precision (see mrjax.quality._epa): the same cells in float64
             bad = _retry_cells(out, bad, ws64, kind, norm, U64, lam64, robust(retries64), chunk_size, slots,
                                all_cells=True, combos=combos)
-        lost = bad[out["lost"][tuple(bad.T)]] if bad.size else bad
+            in_lost = lost_mask(bad)
+        lost = bad[in_lost]
         if lost.size:
             # lost precision in float64 too: the robots' wrenches joggled (mrjax.quality._epsilon.joggle)
             wsj = [dataclasses.replace(ws, w=jnp.asarray(joggle(ws.w, ws.mask, seed=r))) for r, ws in enumerate(ws64)]
