@@ -137,14 +137,19 @@ def run(quick: bool) -> dict:
                     q = timed("plan_all", lambda: jax.block_until_ready(mco.plan_all(tables).quality))
                     return q, tables
 
-                t0 = time.perf_counter()
-                _, tables = end_to_end()
-                t_e2e = time.perf_counter() - t0
-                rows.append(dict(what="end to end: true + all own tables (3 robots) + nine approaches", size=f"{G}^3",
-                                 dtype=dtype, figure=t_e2e, unit="s",
-                                 note=("true triple table + per robot an own triple table (symmetric: C(G+2, 3) sorted "
-                                       "triples), an own pair table and a single table; parts (s): "
-                                       + ", ".join(f"{k} {v:.2f}" for k, v in parts.items()))))
+                # twice: the first call also compiles what the warm-ups above did not reach (the recomputes of
+                # uncertified cells are padded to powers of two, and other tables leave other counts); the second
+                # is a process that has computed such tables before (a sweep)
+                for label in ("first call", "second call, kernels compiled"):
+                    parts.clear()
+                    t0 = time.perf_counter()
+                    _, tables = end_to_end()
+                    t_e2e = time.perf_counter() - t0
+                    rows.append(dict(what=f"end to end: true + all own tables (3 robots) + nine approaches ({label})",
+                                     size=f"{G}^3", dtype=dtype, figure=t_e2e, unit="s",
+                                     note=("true triple table + per robot an own triple table (symmetric: C(G+2, 3) "
+                                           "sorted triples), an own pair table and a single table; parts (s): "
+                                           + ", ".join(f"{k} {v:.2f}" for k, v in parts.items()))))
                 tp = timeit(lambda: jax.block_until_ready(mco.plan_all(tables).quality), repeat=3, warmup=1)
                 rows.append(dict(what="all nine approaches on the triple tables (plan_all)", size=f"{G}^3", dtype=dtype,
                                  figure=tp["best"] * 1e3, unit="ms"))
