@@ -73,9 +73,9 @@ def run(quick: bool) -> dict:
                          f"{float(jnp.mean(sol_g.iterations + sol_p.iterations)):.1f}")
             parts = {
                 "whole signed Q-distance (q_distance_info)": lambda: q_distance_info(w, U, validate=False).q,
-                f"gauge chain, work queue of {slots} lanes": lambda: g_fn(w).objective,
+                f"gauge chain, work queue of {slots} lanes, not unrolled": lambda: g_fn(w).objective,
                 f"gauge chain, pivot row/column by masked sums (onehot; candidate)": lambda: g1_fn(w).objective,
-                "gauge chain, 8 pivots per refill unrolled (candidate)": lambda: gu_fn(w).objective,
+                "gauge chain, 8 pivots per refill unrolled (accelerators' default)": lambda: gu_fn(w).objective,
                 "gauge chain, 16 pivots per refill unrolled (candidate)": lambda: gu16_fn(w).objective,
                 "gauge chain, unrolled and onehot (candidate)": lambda: gu1_fn(w).objective,
                 "d+ LP (sets not force closure)": lambda: p_fn(w, fc).objective,

@@ -227,8 +227,10 @@ def test_dual_chain_inactive_and_stop_on_infeasible():
     assert int(skipped.status) == LP_SKIPPED and int(skipped.iterations) == 0
 
 
-def test_dual_chain_queue_onehot_indexing_is_exact():
-    """The work queue with masked-sum indexing (onehot) follows exactly the gather path's pivots and values."""
+@pytest.mark.parametrize("variant", [dict(onehot=True), dict(unroll=True), dict(unroll=True, period=16)])
+def test_dual_chain_queue_variants_are_exact(variant):
+    """The work queue with masked-sum indexing (onehot) or with the pivots between refills unrolled (the
+    accelerators' default for the gauge chain) follows exactly the default path's pivots and values."""
     from mrjax.quality._lp import solve_lp_dual_chain_queue
 
     rng = np.random.default_rng(11)
@@ -243,7 +245,7 @@ def test_dual_chain_queue_onehot_indexing_is_exact():
     c, A, B, mask = (jnp.asarray(x) for x in (c, A, B, mask))
     problem = lambda i: (c[i], A[i], B[i], mask[i])  # noqa: E731
     ref = jax.jit(lambda: solve_lp_dual_chain_queue(problem, N, slots=16))()
-    one = jax.jit(lambda: solve_lp_dual_chain_queue(problem, N, slots=16, onehot=True))()
+    one = jax.jit(lambda: solve_lp_dual_chain_queue(problem, N, slots=16, **variant))()
     np.testing.assert_array_equal(np.asarray(one.status), np.asarray(ref.status))
     np.testing.assert_array_equal(np.asarray(one.basis), np.asarray(ref.basis))
     np.testing.assert_array_equal(np.asarray(one.iterations), np.asarray(ref.iterations))

@@ -334,7 +334,8 @@ def _q_block(w, mask, U, max_iter, slots=0):
     if slots:
         data = lambda i: _chain_data(w0[i], mask[i], U0 if shared_U else U0[i])  # noqa: E731
         kw = dict(slots=slots, max_iter=max_iter)
-        sol_g = solve_lp_dual_chain_queue(lambda i: data(i)[0], size, stop_on_infeasible=True, **kw)
+        sol_g = solve_lp_dual_chain_queue(lambda i: data(i)[0], size, stop_on_infeasible=True,
+                                          unroll=unroll_gauge_chain(), **kw)
         fc = jnp.all(sol_g.status == LP_OPTIMAL, axis=-1)
         sol_p = solve_lp_dual_chain_queue(lambda i: data(i)[1], size, ~fc, **kw)
         sv = jax.vmap(_chain_finish, in_axes=(0, 0, u_ax, 0, 0))(w0, mask, U0, sol_g, sol_p)
@@ -405,6 +406,14 @@ def check_q_vertices(q_vertices, *, name: str = "q_vertices"):
 def default_slots() -> int:
     """Work-queue lanes of the dual-simplex chains: 256 on a CPU (measured), 32768 on accelerators."""
     return 32768 if jax.default_backend() != "cpu" else 256
+
+
+def unroll_gauge_chain() -> bool:
+    """Whether the gauge chain's work queue unrolls the pivots between refills: on accelerators, where each loop
+    iteration waits for its condition on the host. ``python -m benchmarks qdparts``, H200, 262,144 sets, 32,768
+    lanes: float32 122 -> 99 ms (1.24x), float64 174 -> 167 ms (1.04x), same pivots and values; on one CPU core it
+    gained 2-4 % (4,096 sets, ninth session), within run-to-run noise, so it stays off there."""
+    return jax.default_backend() != "cpu"
 
 
 def _bucket(size: int, chunk: int) -> int:
