@@ -80,6 +80,39 @@ def timeit(fn, *, repeat: int = 5, number: int = 1, warmup: int = 1) -> dict:
     return {"best": times[0], "median": times[len(times) // 2], "all": times}
 
 
+class CompileLog:
+    """Counts JAX compilations (and their trace + lowering + backend seconds) while active: tells compile from
+    compute in a first call. ``with CompileLog() as log: ...``; then ``log.count``, ``log.seconds``."""
+
+    _EVENTS = ("/jax/core/compile/jaxpr_trace_duration", "/jax/core/compile/jaxpr_to_mlir_module_duration",
+               "/jax/core/compile/backend_compile_duration")
+
+    def __init__(self):
+        self.count, self.seconds, self._on = 0, 0.0, False
+
+    def _listen(self, event, duration, **_):
+        if self._on and event in self._EVENTS:
+            self.seconds += duration
+            self.count += event.endswith("backend_compile_duration")
+
+    def __enter__(self):
+        from jax import monitoring
+
+        if not getattr(CompileLog, "_registered", False):  # one listener per process, dispatching to the active logs
+            CompileLog._active = []
+            monitoring.register_event_duration_secs_listener(
+                lambda e, d, **k: [log._listen(e, d, **k) for log in CompileLog._active])
+            CompileLog._registered = True
+        self._on = True
+        CompileLog._active.append(self)
+        return self
+
+    def __exit__(self, *exc):
+        self._on = False
+        CompileLog._active.remove(self)
+        return False
+
+
 def percentiles(samples, ps=(50, 99)) -> dict:
     import numpy as np
 

@@ -5,11 +5,12 @@ through the library's path in parts, each jitted alone over the same batch:
 the gauge chain (12 warm-started dual-simplex LPs per set, through the work
 queue), the d+ LP (sets that are not force closure), the verification of
 every optimal basis from the original data, and the differentiable values
-from the bases. The gauge chain is also run with the pivot row, column and
-right-hand side taken by masked sums instead of gathers (``onehot``; the
-same pivots, checked), and with the pivots between refills unrolled (one
-loop iteration per refill; on a GPU every loop iteration waits for its
-condition on the host). Parts are timed in isolation, so their sum need not
+from the bases, and the primal fallback on the sets whose bases fail
+verification. Every input is an argument of each jitted part. The gauge chain
+is also run with the pivot row, column and right-hand side taken by masked
+sums instead of gathers (``onehot``; the same pivots, checked), and with and
+without the pivots between refills unrolled (one loop iteration per refill;
+on a GPU every loop iteration waits for its condition on the host). Parts are timed in isolation, so their sum need not
 equal the whole; the ratio column is part / whole.
 """
 
@@ -26,7 +27,8 @@ def run(quick: bool) -> dict:
     import jax.numpy as jnp
 
     from mrjax.quality._lp import LP_OPTIMAL, solve_lp_dual_chain_queue
-    from mrjax.quality._qdistance import _chain_data, _chain_finish, _evaluate, default_slots, q_distance_info
+    from mrjax.quality._qdistance import (_chain_data, _chain_finish, _evaluate, _fallback, default_slots,
+                                          q_distance_info, unroll_gauge_chain)
     from mrjax.quality._tasks import cross_polytope
 
     on_gpu = jax.default_backend() != "cpu"
@@ -41,46 +43,63 @@ def run(quick: bool) -> dict:
             U = jnp.asarray(U_np, dtype)
             mask = jnp.ones(w.shape[:2], bool)
 
-            def gauge(w, **kw):
+            # every input is an argument of the jitted parts (a closed-over mask or Q would be a constant that the
+            # compiler may fold, which the library's path cannot)
+            def gauge(w, mask, U, **kw):
                 return solve_lp_dual_chain_queue(lambda i: _chain_data(w[i], mask[i], U)[0], N, slots=slots,
                                                  stop_on_infeasible=True, **kw)
 
-            def dplus(w, fc):
+            def dplus(w, mask, U, fc):
                 return solve_lp_dual_chain_queue(lambda i: _chain_data(w[i], mask[i], U)[1], N, ~fc, slots=slots)
 
-            g_fn = jax.jit(gauge)
-            g1_fn = jax.jit(lambda w: gauge(w, onehot=True))
-            gu_fn = jax.jit(lambda w: gauge(w, unroll=True))
-            gu16_fn = jax.jit(lambda w: gauge(w, unroll=True, period=16))
-            gu1_fn = jax.jit(lambda w: gauge(w, unroll=True, onehot=True))
-            sol_g = g_fn(w)
+            unroll = unroll_gauge_chain()
+            g_fn = jax.jit(lambda w, m, U: gauge(w, m, U, unroll=False))
+            g1_fn = jax.jit(lambda w, m, U: gauge(w, m, U, onehot=True, unroll=unroll))
+            gu_fn = jax.jit(lambda w, m, U: gauge(w, m, U, unroll=True))
+            gu16_fn = jax.jit(lambda w, m, U: gauge(w, m, U, unroll=True, period=16))
+            args = (w, mask, U)
+            sol_g = g_fn(*args)
             fc = jnp.all(sol_g.status == LP_OPTIMAL, axis=-1)
             p_fn = jax.jit(dplus)
-            sol_p = p_fn(w, fc)
-            fin_fn = jax.jit(jax.vmap(lambda a, m, sg, sp: _chain_finish(a, m, U, sg, sp)))
-            sv = fin_fn(w, mask, sol_g, sol_p)
-            ev_fn = jax.jit(jax.vmap(lambda a, m, s: _evaluate(a, m, U, s)))
-            sol_g1 = g1_fn(w)
+            sol_p = p_fn(*args, fc)
+            fin_fn = jax.jit(jax.vmap(_chain_finish, in_axes=(0, 0, None, 0, 0)))
+            sv0 = fin_fn(*args, sol_g, sol_p)
+            fb_fn = jax.jit(lambda w, m, U, sv: _fallback(w, m, U, sv, None))
+            sv = fb_fn(*args, sv0)
+            ev_fn = jax.jit(jax.vmap(_evaluate, in_axes=(0, 0, None, 0)))
+
+            def chains_finish(w, m, U):  # the whole without the fallback and the values
+                sg = gauge(w, m, U, unroll=unroll)
+                sp = dplus(w, m, U, jnp.all(sg.status == LP_OPTIMAL, axis=-1))
+                return jax.vmap(_chain_finish, in_axes=(0, 0, None, 0, 0))(w, m, U, sg, sp)
+
+            cf_fn = jax.jit(chains_finish)
+
             def same_as(sol):
                 return bool(jnp.all(sol.basis == sol_g.basis)) and bool(
                     jnp.all(jnp.where(jnp.isfinite(sol_g.objective), sol.objective == sol_g.objective, True)))
 
-            same = same_as(sol_g1)
-            same_u = all(same_as(f(w)) for f in (gu_fn, gu16_fn, gu1_fn))
+            same = same_as(g1_fn(*args))
+            same_u = all(same_as(f(*args)) for f in (gu_fn, gu16_fn))
             notes.append(f"{dtype}: onehot gauge chain gives the same bases and objectives: {same}; "
                          f"unrolled variants too: {same_u}; "
-                         f"force closure {float(jnp.mean(fc)):.0%}; pivots per set mean "
+                         f"force closure {float(jnp.mean(fc)):.0%}; sets needing the primal fallback "
+                         f"{int(jnp.sum(sv0.needs_fallback))}; pivots per set mean "
                          f"{float(jnp.mean(sol_g.iterations + sol_p.iterations)):.1f}")
+            u_label = "unrolled, the default here" if unroll else "not unrolled, the default here"
             parts = {
                 "whole signed Q-distance (q_distance_info)": lambda: q_distance_info(w, U, validate=False).q,
-                f"gauge chain, work queue of {slots} lanes, not unrolled": lambda: g_fn(w).objective,
-                f"gauge chain, pivot row/column by masked sums (onehot; candidate)": lambda: g1_fn(w).objective,
-                "gauge chain, 8 pivots per refill unrolled (accelerators' default)": lambda: gu_fn(w).objective,
-                "gauge chain, 16 pivots per refill unrolled (candidate)": lambda: gu16_fn(w).objective,
-                "gauge chain, unrolled and onehot (candidate)": lambda: gu1_fn(w).objective,
-                "d+ LP (sets not force closure)": lambda: p_fn(w, fc).objective,
-                "basis verification (_chain_finish)": lambda: fin_fn(w, mask, sol_g, sol_p).certified,
-                "values from the bases (_evaluate)": lambda: ev_fn(w, mask, sv).q,
+                f"gauge chain, work queue of {slots} lanes, not unrolled": lambda: g_fn(*args).objective,
+                f"gauge chain, pivot row/column by masked sums (onehot; {u_label}; candidate)":
+                    lambda: g1_fn(*args).objective,
+                "gauge chain, 8 pivots per refill unrolled": lambda: gu_fn(*args).objective,
+                "gauge chain, 16 pivots per refill unrolled (candidate)": lambda: gu16_fn(*args).objective,
+                "d+ LP (sets not force closure)": lambda: p_fn(*args, fc).objective,
+                "basis verification (_chain_finish)": lambda: fin_fn(*args, sol_g, sol_p).certified,
+                "primal fallback on the sets whose bases fail verification (_fallback)":
+                    lambda: fb_fn(*args, sv0).certified,
+                "values from the bases (_evaluate)": lambda: ev_fn(*args, sv).q,
+                f"both chains and the verification in one jit ({u_label})": lambda: cf_fn(*args).certified,
             }
             whole = None
             for label, fn in parts.items():

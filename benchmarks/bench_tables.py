@@ -12,7 +12,7 @@ import time
 
 import numpy as np
 
-from benchmarks._harness import timeit
+from benchmarks._harness import CompileLog, timeit
 
 
 def _grasps(rng, G, C=3, mu=(0.4, 1.0)):
@@ -117,12 +117,15 @@ def run(quick: bool) -> dict:
                                                              for r in (r1, r2, r3)], np.einsum("i,j,k->ijk", r1, r2, r3))
                 jax.block_until_ready(mco.plan_all(warm).quality)  # compiles the decision kernel for these shapes
 
-                parts = {}
+                parts, compiles, compile_s = {}, {}, {}
 
                 def timed(name, f):
                     t0 = time.perf_counter()
-                    out = f()
+                    with CompileLog() as log:
+                        out = f()
                     parts[name] = parts.get(name, 0.0) + time.perf_counter() - t0
+                    compiles[name] = compiles.get(name, 0) + log.count
+                    compile_s[name] = compile_s.get(name, 0.0) + log.seconds
                     return out
 
                 def end_to_end():
@@ -141,15 +144,19 @@ def run(quick: bool) -> dict:
                 # uncertified cells are padded to powers of two, and other tables leave other counts); the second
                 # is a process that has computed such tables before (a sweep)
                 for label in ("first call", "second call, kernels compiled"):
-                    parts.clear()
+                    for d in (parts, compiles, compile_s):
+                        d.clear()
                     t0 = time.perf_counter()
                     _, tables = end_to_end()
                     t_e2e = time.perf_counter() - t0
                     rows.append(dict(what=f"end to end: true + all own tables (3 robots) + nine approaches ({label})",
                                      size=f"{G}^3", dtype=dtype, figure=t_e2e, unit="s",
+                                     compiles=sum(compiles.values()), compile_s=sum(compile_s.values()),
                                      note=("true triple table + per robot an own triple table (symmetric: C(G+2, 3) "
-                                           "sorted triples), an own pair table and a single table; parts (s): "
-                                           + ", ".join(f"{k} {v:.2f}" for k, v in parts.items()))))
+                                           "sorted triples), an own pair table and a single table; parts (s; "
+                                           "compilations, their s): " + ", ".join(
+                                               f"{k} {v:.2f} ({compiles[k]}, {compile_s[k]:.2f})"
+                                               for k, v in parts.items()))))
                 tp = timeit(lambda: jax.block_until_ready(mco.plan_all(tables).quality), repeat=3, warmup=1)
                 rows.append(dict(what="all nine approaches on the triple tables (plan_all)", size=f"{G}^3", dtype=dtype,
                                  figure=tp["best"] * 1e3, unit="ms"))

@@ -341,6 +341,16 @@ def _q_block(w, mask, U, max_iter, slots=0):
         sv = jax.vmap(_chain_finish, in_axes=(0, 0, u_ax, 0, 0))(w0, mask, U0, sol_g, sol_p)
     else:
         sv = jax.vmap(lambda w_, m_, U_: _chain_solve(w_, m_, U_, max_iter), in_axes=(0, 0, u_ax))(w0, mask, U0)
+    sv = _fallback(w0, mask, U0, sv, max_iter)
+    return jax.vmap(_evaluate, in_axes=(0, 0, u_ax, 0))(w, mask, U, sv)
+
+
+def _fallback(w0, mask, U0, sv: _Solved, max_iter) -> _Solved:
+    """The primal fallback of :func:`_q_block` on the sets whose chain bases failed verification, gathered
+    ``F = max(8, size // 32)`` at a time (inputs without derivatives; ``U0`` shared ``(K, 6)`` or ``(size, K, 6)``)."""
+    size = w0.shape[0]
+    shared_U = U0.ndim == 2
+    u_ax = None if shared_U else 0
     F = min(size, max(8, size // 32))
 
     def cond(sv):
@@ -353,8 +363,7 @@ def _q_block(w, mask, U, max_iter, slots=0):
         sub = jax.vmap(lambda w_, m_, U_: _primal_solve(w_, m_, U_, max_iter), in_axes=(0, 0, u_ax))(w0[take], mask[take], Ub)
         return jax.tree_util.tree_map(lambda full, part: full.at[idx].set(part, mode="drop"), sv, sub)
 
-    sv = lax.while_loop(cond, body, sv)
-    return jax.vmap(_evaluate, in_axes=(0, 0, u_ax, 0))(w, mask, U, sv)
+    return lax.while_loop(cond, body, sv)
 
 
 def _unpack(ws) -> tuple:

@@ -170,9 +170,9 @@ def combination_apply(
             P = jax.sharding.PartitionSpec
             idx_dev = jax.device_put(idx_dev, jax.sharding.NamedSharding(mesh, P(None, "b")))
             live_dev = jax.device_put(live_dev, jax.sharding.NamedSharding(mesh, P("b")))
-        res = fn(tuple(ws_list), idx_dev, live_dev, extra, lam)
-        n_valid = min(chunk, total - start)
-        outs.append(jax.tree_util.tree_map(lambda a: np.asarray(a)[:n_valid], res))
+        # dispatched without waiting: the next chunk's indices are built while this one runs
+        outs.append((fn(tuple(ws_list), idx_dev, live_dev, extra, lam), min(chunk, total - start)))
+    outs = [jax.tree_util.tree_map(lambda a, n=n: np.asarray(a)[:n], res) for res, n in outs]
     cat = jax.tree_util.tree_map(lambda *xs: np.concatenate(xs, axis=0), *outs)
     if combos is not None:
         return cat
