@@ -128,35 +128,51 @@ def run(quick: bool) -> dict:
                     compile_s[name] = compile_s.get(name, 0.0) + log.seconds
                     return out
 
-                def end_to_end():
+                def tables_and_plan(single, own, true):
+                    tables = timed("tables_from_arrays", lambda: mco.tables_from_arrays(
+                        single=single, own=own, true=true, valid=[s > 0 for s in single]))
+                    q = timed("plan_all", lambda: jax.block_until_ready(mco.plan_all(tables).quality))
+                    return q, tables
+
+                def separate():  # one tuple_table call per table
                     true = timed("true triple", lambda: np.asarray(mq.tuple_table(wss, "epsilon", chunk_size=chunk).value))
                     own = [[timed("own pairs", lambda w=w: np.asarray(mq.tuple_table([w, w], "epsilon", chunk_size=chunk).value)),
                             timed("own triples", lambda w=w: np.asarray(mq.tuple_table([w, w, w], "epsilon",
                                                                                         chunk_size=chunk).value))]
                            for w in wss]
                     single = [timed("single", lambda w=w: np.asarray(mq.single_table(w).value)) for w in wss]
-                    tables = timed("tables_from_arrays", lambda: mco.tables_from_arrays(
-                        single=single, own=own, true=true, valid=[s > 0 for s in single]))
-                    q = timed("plan_all", lambda: jax.block_until_ready(mco.plan_all(tables).quality))
-                    return q, tables
+                    return tables_and_plan(single, own, true)
 
-                # twice: the first call also compiles what the warm-ups above did not reach (the recomputes of
-                # uncertified cells are padded to powers of two, and other tables leave other counts); the second
-                # is a process that has computed such tables before (a sweep)
-                for label in ("first call", "second call, kernels compiled"):
-                    for d in (parts, compiles, compile_s):
-                        d.clear()
-                    t0 = time.perf_counter()
-                    _, tables = end_to_end()
-                    t_e2e = time.perf_counter() - t0
-                    rows.append(dict(what=f"end to end: true + all own tables (3 robots) + nine approaches ({label})",
-                                     size=f"{G}^3", dtype=dtype, figure=t_e2e, unit="s",
-                                     compiles=sum(compiles.values()), compile_s=sum(compile_s.values()),
-                                     note=("true triple table + per robot an own triple table (symmetric: C(G+2, 3) "
-                                           "sorted triples), an own pair table and a single table; parts (s; "
-                                           "compilations, their s): " + ", ".join(
-                                               f"{k} {v:.2f} ({compiles[k]}, {compile_s[k]:.2f})"
-                                               for k, v in parts.items()))))
+                def merged():  # the tables of each robot count in one stream (tuple_tables, as quality_tables)
+                    def values(groups, **kw):
+                        return [np.asarray(t.value) for t in mq.tuple_tables(groups, "epsilon", chunk_size=chunk, **kw)]
+
+                    triples = timed("true + own triples", lambda: values([wss] + [[w] * 3 for w in wss]))
+                    pairs = timed("own pairs", lambda: values([[w, w] for w in wss]))
+                    single = timed("single", lambda: values([[w] for w in wss], torque_scale="own"))
+                    return tables_and_plan(single, [[p, t] for p, t in zip(pairs, triples[1:])], triples[0])
+
+                # each twice: the first call also compiles what the warm-ups above did not reach (the recomputes of
+                # uncertified cells are padded to powers of two, and other tables leave other counts; the merged
+                # stream's stacked grasp sets are new shapes); the second is a process that has computed such
+                # tables before (a sweep). The separate calls run first, so the merged first call finds their
+                # compiled recompute kernels.
+                for how, fn in (("separate tuple_table calls", separate), ("tuple_tables, merged per robot count", merged)):
+                    for label in ("first call", "second call, kernels compiled"):
+                        for d in (parts, compiles, compile_s):
+                            d.clear()
+                        t0 = time.perf_counter()
+                        _, tables = fn()
+                        t_e2e = time.perf_counter() - t0
+                        rows.append(dict(what=f"end to end, {how}: true + all own tables (3 robots) + nine approaches "
+                                              f"({label})",
+                                         size=f"{G}^3", dtype=dtype, figure=t_e2e, unit="s",
+                                         compiles=sum(compiles.values()), compile_s=sum(compile_s.values()),
+                                         note=("true triple table + per robot an own triple table (symmetric: "
+                                               "C(G+2, 3) sorted triples), an own pair table and a single table; "
+                                               "parts (s; compilations, their s): " + ", ".join(
+                                                   f"{k} {v:.2f} ({compiles[k]}, {compile_s[k]:.2f})"
+                                                   for k, v in parts.items()))))
                 tp = timeit(lambda: jax.block_until_ready(mco.plan_all(tables).quality), repeat=3, warmup=1)
                 rows.append(dict(what="all nine approaches on the triple tables (plan_all)", size=f"{G}^3", dtype=dtype,
                                  figure=tp["best"] * 1e3, unit="ms"))

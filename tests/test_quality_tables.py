@@ -233,3 +233,48 @@ def test_table_cell_that_loses_precision_in_float64_is_joggled():
     assert np.all(np.asarray(t.certified))
     ref = [_qhull_eps(np.vstack([a, b])), _qhull_eps(np.vstack([a, b2]))]
     np.testing.assert_allclose(np.asarray(t.value)[0], ref, atol=1e-9, rtol=0)
+
+
+def test_tuple_tables_merged_stream_equals_one_call_per_table(robots):
+    """tuple_tables stacks tables of one layout into one stream of kernel calls: the same tables as one tuple_table
+    call each (a symmetric own table, a full grid, a set given twice, and a table of another layout), and qhull."""
+    css, wss = robots
+    rng = np.random.default_rng(3)
+    cs2 = _grasps(rng, 4, 2, 1.2)  # two contacts: another wrench layout, a class of its own
+    w2 = mq.primitive_wrenches(cs2)
+    groups = [[wss[0], wss[1]], [wss[0], wss[0]], [wss[2], wss[2]], [wss[1], wss[0]], [w2, w2], [wss[2], wss[2]]]
+    merged = mq.tuple_tables(groups, chunk_size=CHUNK)
+    assert len(merged) == len(groups)
+    for g, t in zip(groups, merged):
+        ref = mq.tuple_table(g, chunk_size=CHUNK)
+        assert t.shape == ref.shape and t.metric == ref.metric and bool(np.all(t.certified))
+        np.testing.assert_allclose(np.asarray(t.value), np.asarray(ref.value), rtol=0, atol=1e-12)
+        for f in ("force_closure", "valid", "certified"):
+            np.testing.assert_array_equal(np.asarray(getattr(t, f)), np.asarray(getattr(ref, f)))
+    v = np.asarray(merged[1].value)
+    np.testing.assert_array_equal(v, v.T)  # the symmetric own table, mirrored
+    for k, idx in ((0, (5, 4)), (1, (2, 5)), (3, (1, 3)), (4, (0, 3))):
+        css_k = [css[0], css[1]] if k == 0 else [css[0]] * 2 if k == 1 else [css[1], css[0]] if k == 3 else [cs2] * 2
+        assert abs(float(np.asarray(merged[k].value)[idx]) - _qhull_eps(_combined(css_k, idx))) <= 1e-9, (k, idx)
+    # single tables (N = 1): validity is each set's own force closure
+    singles = mq.tuple_tables([[w] for w in wss], torque_scale="own", chunk_size=CHUNK)
+    for w, t in zip(wss, singles):
+        np.testing.assert_array_equal(np.asarray(t.valid), np.asarray(mq.force_closure(w)))
+
+
+def test_tuple_tables_bad_inputs(robots):
+    _, wss = robots
+    with pytest.raises(InputError, match="groups: expected a sequence of tables"):
+        mq.tuple_tables(wss[0])
+    with pytest.raises(InputError, match="groups: expected at least one table"):
+        mq.tuple_tables([])
+    with pytest.raises(InputError, match=r"groups\[1\]: expected 2 wrench sets"):
+        mq.tuple_tables([[wss[0], wss[1]], [wss[0]]])
+    with pytest.raises(InputError, match=r"groups\[0\]: wrench_sets\[1\]: expected a WrenchSet"):
+        mq.tuple_tables([[wss[0], "not a wrench set"]])
+    w32 = mq.WrenchSet(w=wss[1].w.astype(np.float32), mask=wss[1].mask, contact_index=wss[1].contact_index,
+                       torque_scale=wss[1].torque_scale.astype(np.float32), n_contacts=wss[1].n_contacts)
+    with pytest.raises(InputError, match=r"groups\[1\]\[0\]: expected dtype float64"):
+        mq.tuple_tables([[wss[0]], [w32]])
+    with pytest.raises(InputError, match=r"wrench_sets\[1\]: expected dtype float64"):
+        mq.tuple_table([wss[0], w32])

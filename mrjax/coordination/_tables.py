@@ -375,8 +375,9 @@ def quality_tables(
 ) -> CoordinationTables:
     """Coordination tables from the grasp pipeline's GraspSets (Ch. 4.3, 5.1).
 
-    Wires ``mrjax.quality.primitive_wrenches`` (3.8), ``mrjax.quality.tuple_table``
-    (Cε (3.22) or CQ (3.23) over every combination, exact) and
+    Wires ``mrjax.quality.primitive_wrenches`` (3.8), ``mrjax.quality.tuple_tables``
+    (Cε (3.22) or CQ (3.23) over every combination, exact; the tables of one robot
+    count in one stream of kernel calls) and
     ``mrjax.sim.hand_collisions``:
 
     - ``single[i]``: the metric of robot i's grasps alone (own torque scale), 0 where the
@@ -399,7 +400,7 @@ def quality_tables(
         CoordinationTables with ``source="pipeline"``.
     """
     from mrjax.quality import primitive_wrenches
-    from mrjax.quality._tables import tuple_table
+    from mrjax.quality._tables import tuple_tables
     from mrjax.sim import GraspSet, hand_collisions
 
     gs = list(grasp_sets)
@@ -424,21 +425,27 @@ def quality_tables(
     ws = [ws_of[id(g)] for g in gs]
     ok = [np.asarray(g.ok, dtype=bool) for g in gs]
     single, valid = [], []
-    for i in range(n):
-        t1 = tuple_table([ws[i]], metric, torque_scale="own")
+    for i, t1 in enumerate(tuple_tables([[w] for w in ws], metric, torque_scale="own")):
         v = np.asarray(t1.force_closure) & ok[i]
         single.append(np.where(ok[i], np.asarray(t1.value), 0.0))
         valid.append(v)
-    true = tuple_table(ws, metric, torque_scale=torque_scale)
+    # the tables of each robot count m in one stream (mrjax.quality.tuple_tables): the true table with the own
+    # m = N tables, the own m < N tables together; a robot that every robot shares the grasp set of has the
+    # (symmetric) true table as its own m = N table
+    tab: dict = {}
+    for m in range(2, n + 1):
+        keys = [(i, m) for i in range(n) if not (m == n and all(w is ws[i] for w in ws))]
+        groups = [[ws[i]] * m for i, _ in keys]
+        if m == n:
+            keys, groups = [("true", n)] + keys, [ws] + groups
+        tab.update(zip(keys, tuple_tables(groups, metric, torque_scale=torque_scale)))
+    true = tab["true", n]
     own, own_f = [], []
     for i in range(n):
         c_ii = np.asarray(hand_collisions(hands[i], gs[i], hands[i], gs[i], obj))
         tabs, feas = [], []
         for m in range(2, n + 1):
-            if m == n and all(w is ws[i] for w in ws):
-                tm = true  # every robot has this robot's grasp set: the own table is the (symmetric) true table
-            else:
-                tm = tuple_table([ws[i]] * m, metric, torque_scale=torque_scale)
+            tm = tab.get((i, m), true)
             g = gs[i].n
             idx = np.indices((g,) * m)
             f = np.ones((g,) * m, dtype=bool)

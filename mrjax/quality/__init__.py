@@ -38,7 +38,7 @@ __all__ = [
 # Tables, Q-distance and tasks (added by the lead; keep below the kernel exports).
 from mrjax.quality._lp import LPSolution, solve_lp, solve_lp_batch  # noqa: E402
 from mrjax.quality._qdistance import QDistanceInfo, check_q_vertices, q_distance, q_distance_info  # noqa: E402
-from mrjax.quality._tables import pair_table, single_table, sorted_combinations, tuple_table  # noqa: E402
+from mrjax.quality._tables import pair_table, single_table, sorted_combinations, tuple_table, tuple_tables  # noqa: E402
 from mrjax.quality._table import QualityTable  # noqa: E402
 from mrjax.quality._tasks import (  # noqa: E402
     DEFAULT_BASE_RADIUS,
@@ -77,4 +77,5 @@ __all__ += [
     "single_table",
     "sorted_combinations",
     "tuple_table",
+    "tuple_tables",
 ]

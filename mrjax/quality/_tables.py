@@ -102,6 +102,28 @@ def _lam_args(torque_scale, dtype):
     return jnp.asarray(_MODE["fixed"], jnp.int32), jnp.asarray(float(torque_scale), dtype)
 
 
+def grasp_bucket(n: int) -> int:
+    """Grasp-axis length a robot's ``WrenchSet`` is padded to in the table kernels' calls: a power of two, at least 8.
+    The kernels are compiled per shape of their inputs; padding (never indexed) lets one compilation serve every
+    grasp count up to the bucket (without it, each new count recompiled every table kernel: about 30 s per new
+    pair of counts on one CPU core)."""
+    return max(8, 1 << (int(n) - 1).bit_length())
+
+
+def _padded_sets(ws_list: Sequence[WrenchSet]) -> tuple:
+    """The robots' wrench sets with the grasp axis padded to :func:`grasp_bucket` (empty grasps, lambda 1) and a
+    per-grasp torque scale: the arguments of the chunk evaluators (:func:`_chunk_fn`)."""
+    out = []
+    for ws in ws_list:
+        g = int(ws.w.shape[0])
+        pad = grasp_bucket(g) - g
+        lam = jnp.broadcast_to(jnp.asarray(ws.torque_scale, ws.w.dtype), (g,))
+        out.append(dataclasses.replace(
+            ws, w=jnp.pad(ws.w, ((0, pad), (0, 0), (0, 0))), mask=jnp.pad(ws.mask, ((0, pad), (0, 0))),
+            torque_scale=jnp.pad(lam, (0, pad), constant_values=1.0)))
+    return tuple(out)
+
+
 def _check_torque_scale(torque_scale):
     if isinstance(torque_scale, str):
         if torque_scale not in ("combined", "own"):
@@ -155,6 +177,7 @@ def combination_apply(
     chunk = int(math.ceil(chunk / n_dev) * n_dev)
     lam = _lam_args(torque_scale, ws_list[0].w.dtype)
     fn = _chunk_fn(kernel, len(ws_list), mesh)
+    ws_dev = _padded_sets(ws_list)
     strides = np.cumprod((grid[1:] + (1,))[::-1])[::-1]
     outs = []
     for start in range(0, total, chunk):
@@ -171,7 +194,7 @@ def combination_apply(
             idx_dev = jax.device_put(idx_dev, jax.sharding.NamedSharding(mesh, P(None, "b")))
             live_dev = jax.device_put(live_dev, jax.sharding.NamedSharding(mesh, P("b")))
         # dispatched without waiting: the next chunk's indices are built while this one runs
-        outs.append((fn(tuple(ws_list), idx_dev, live_dev, extra, lam), min(chunk, total - start)))
+        outs.append((fn(ws_dev, idx_dev, live_dev, extra, lam), min(chunk, total - start)))
     outs = [jax.tree_util.tree_map(lambda a, n=n: np.asarray(a)[:n], res) for res, n in outs]
     cat = jax.tree_util.tree_map(lambda *xs: np.concatenate(xs, axis=0), *outs)
     if combos is not None:
@@ -407,6 +430,7 @@ def _retry_cells(out, bad, ws_list, kind, norm, U, lam, retries, chunk_size, slo
     per combination and ``bad`` holds ``(n, 1)`` rows into it.
     """
     n_contacts = sum(int(ws.n_contacts) for ws in ws_list)
+    ws_dev = _padded_sets(ws_list)
     for buf in retries:
         sel = np.ones(len(bad), bool) if all_cells else ~out["lost"][tuple(bad.T)]
         todo = bad[sel]
@@ -422,7 +446,7 @@ def _retry_cells(out, bad, ws_list, kind, norm, U, lam, retries, chunk_size, slo
             gidx = part if combos is None else combos[part[:, 0]]
             padded = np.concatenate([gidx, np.repeat(gidx[:1], size - n, axis=0)]) if size > n else gidx
             live = np.arange(size) < n
-            res = fn(tuple(ws_list), jnp.asarray(padded.T, jnp.int32), jnp.asarray(live), U, lam)
+            res = fn(ws_dev, jnp.asarray(padded.T, jnp.int32), jnp.asarray(live), U, lam)
             v, fc, cert, lost = (np.asarray(res[key])[:n] for key in ("value", "force_closure", "certified", "lost"))
             cells = tuple(part[cert].T)
             out["value"][cells] = v[cert]
@@ -454,14 +478,6 @@ def _symmetric(ws_list, symmetric) -> bool:
             raise InputError(f"symmetric=True: wrench_sets[{i}] differs from wrench_sets[0] (expected the same grasp "
                              "set for every robot)")
     return True
-
-
-def _single_fc(ws: WrenchSet, chunk_size: int, shard: bool = True) -> np.ndarray:
-    """Force closure of each of one robot's grasps (the validity rule of Ch. 3.4), ``(G,)`` bool.
-
-    Through the single-robot L1 epsilon table (:func:`tuple_table` with one robot), so that it shares its
-    compiled kernels with ``single_table`` (force closure does not depend on the torque scale)."""
-    return np.asarray(tuple_table([ws], "epsilon", torque_scale="own", chunk_size=chunk_size, shard=shard).force_closure)
 
 
 def tuple_table(
@@ -529,22 +545,166 @@ def tuple_table(
     >>> mq.pair_table(ws, ws).shape
     (2, 2)
     """
-    from mrjax.quality._epsilon import RETRY_BUFFERS, staged_passes
-
     ws_list = _as_list(wrench_sets)
+    for r, ws in enumerate(ws_list):
+        if ws.w.dtype != ws_list[0].w.dtype:
+            raise InputError(f"wrench_sets[{r}]: expected dtype {ws_list[0].w.dtype} (that of wrench_sets[0]), got "
+                             f"{ws.w.dtype}")
+    return tuple_tables([ws_list], metric, torque_scale=torque_scale, signed=signed, chunk_size=chunk_size,
+                        buffers=buffers, shard=shard, slots=slots, symmetric=symmetric)[0]
+
+
+def tuple_tables(
+    groups: Sequence[Sequence[WrenchSet]],
+    metric="epsilon",
+    *,
+    torque_scale="combined",
+    signed: bool = False,
+    chunk_size: int = 16384,
+    buffers=None,
+    shard: bool = True,
+    slots=None,
+    symmetric=None,
+) -> list[QualityTable]:
+    """Several :func:`tuple_table` of one robot count N, computed as one stream of kernel calls (3.21)-(3.23).
+
+    ``groups[k]`` is the ``wrench_sets`` of table k (each robot's
+    ``WrenchSet``); the result is the list of those tables, the same values
+    and flags as one :func:`tuple_table` call each. Tables whose wrench sets
+    share their layout position by position (wrench count W, contact index,
+    contact count, dtype) are merged: at each position their sets are stacked
+    into one grasp set, and the combinations of all of them (the sorted ones
+    of symmetric tables) run as one list. A table's last chunk is then not
+    padded on its own, and the recomputes of every table's uncertified cells
+    share their kernel calls. The use: the own-embodiment tables of Ch. 4.3,
+    one per robot with the same robot count (on an accelerator, three tables
+    of 171,700 sorted triples fill 4 chunks of 131,072 instead of 6). Tables
+    of other layouts are merged among themselves. Each robot's force closure
+    (validity) is computed once per distinct ``WrenchSet`` object.
+
+    Args:
+        groups: a sequence of tables, each a sequence of N ``WrenchSet``
+            (N the same for every table).
+        metric, torque_scale, signed, chunk_size, buffers, shard, slots: as
+            :func:`tuple_table`, for every table.
+        symmetric: as :func:`tuple_table`, per table (``True`` requires it of
+            every table).
+
+    Returns:
+        list of ``QualityTable``, one per entry of ``groups``.
+
+    >>> import numpy as np
+    >>> from mrjax import quality as mq
+    >>> p = np.array([[0.05, 0, 0], [-0.05, 0, 0], [0, 0.05, 0]])
+    >>> cs = mq.ContactSet.create(np.stack([p, p, p]), np.stack([-p, -p, -p]) / 0.05, 0.8)
+    >>> a, b = mq.primitive_wrenches(cs), mq.primitive_wrenches(cs)
+    >>> [t.shape for t in mq.tuple_tables([[a, b], [a, a], [b, b]])]
+    [(3, 3), (3, 3), (3, 3)]
+    """
+    if isinstance(groups, WrenchSet) or not isinstance(groups, Sequence) or isinstance(groups, (str, bytes)):
+        raise InputError(f"groups: expected a sequence of tables (each a sequence of WrenchSet), got "
+                         f"{type(groups).__name__}")
+    if len(groups) == 0:
+        raise InputError("groups: expected at least one table")
+    lists = []
+    for k, g in enumerate(groups):
+        try:
+            lists.append(_as_list(g))
+        except InputError as e:
+            raise InputError(f"groups[{k}]: {e}") from None
+    n = len(lists[0])
+    for k, g in enumerate(lists):
+        if len(g) != n:
+            raise InputError(f"groups[{k}]: expected {n} wrench sets (the robot count of groups[0]), got {len(g)}")
+        for r, ws in enumerate(g):
+            if ws.w.dtype != lists[0][0].w.dtype:
+                raise InputError(f"groups[{k}][{r}]: expected dtype {lists[0][0].w.dtype} (that of groups[0][0]), "
+                                 f"got {ws.w.dtype}")
     _check_torque_scale(torque_scale)
     if slots is not None and (not isinstance(slots, (int, np.integer)) or isinstance(slots, bool) or slots < 0):
         raise InputError(f"slots: expected None or an int >= 0 (0: lock-step vmap), got {slots!r}")
-    dtype = ws_list[0].w.dtype
+    if chunk_size < 1:
+        raise InputError(f"chunk_size: expected a positive integer, got {chunk_size}")
+    sym = [_symmetric(g, symmetric) for g in lists]
+    kw = dict(metric=metric, torque_scale=torque_scale, signed=signed, chunk_size=chunk_size, buffers=buffers,
+              shard=shard, slots=slots)
+    # classes of tables with the same layout at every position: one merged stream each
+    classes: dict = {}
+    for k, g in enumerate(lists):
+        classes.setdefault(tuple(_layout(ws) for ws in g), []).append(k)
+    out: list = [None] * len(lists)
+    for members in classes.values():
+        for k, res in zip(members, _merged_tables([lists[k] for k in members], [sym[k] for k in members], **kw)):
+            out[k] = res
+    # validity (Ch. 3.4): each robot's own grasp is force closure, once per distinct wrench set
+    fcs: dict = {}
+    single_l1 = n == 1 and _metric_spec(metric, lists[0][0].w.dtype)[:2] == ("epsilon", "L1")
+    if single_l1:  # the tables are the force-closure test itself
+        fcs = {id(g[0]): np.asarray(res["force_closure"]) for g, res in zip(lists, out)}
+    todo = list({id(ws): ws for g in lists for ws in g if id(ws) not in fcs}.values())
+    if todo:
+        fc_tabs = tuple_tables([[ws] for ws in todo], "epsilon", torque_scale="own", chunk_size=chunk_size, shard=shard)
+        fcs.update({id(ws): np.asarray(t.force_closure) for ws, t in zip(todo, fc_tabs)})
+    tables = []
+    for g, res in zip(lists, out):
+        valid = np.ones(res["value"].shape, dtype=bool)
+        for r, ws in enumerate(g):
+            shape = [1] * n
+            shape[r] = -1
+            valid &= fcs[id(ws)].reshape(shape)
+        tables.append(QualityTable(value=jnp.asarray(res["value"]), force_closure=jnp.asarray(res["force_closure"]),
+                                   valid=jnp.asarray(valid), certified=jnp.asarray(res["certified"]),
+                                   metric=res["label"]))
+    return tables
+
+
+def _layout(ws: WrenchSet) -> tuple:
+    """What wrench sets stacked into one grasp set must share: wrench count, contact count, contact index, dtype."""
+    return (int(ws.w.shape[1]), int(ws.n_contacts), str(ws.w.dtype), np.asarray(ws.contact_index).tobytes())
+
+
+def _stack(sets: Sequence[WrenchSet]) -> WrenchSet:
+    """One grasp set of ``sets`` (same layout) one after the other along the grasp axis."""
+    if len(sets) == 1:
+        return sets[0]
+    lam = [jnp.broadcast_to(jnp.asarray(ws.torque_scale, ws.w.dtype), ws.w.shape[:1]) for ws in sets]
+    return WrenchSet(w=jnp.concatenate([ws.w for ws in sets]), mask=jnp.concatenate([ws.mask for ws in sets]),
+                     contact_index=sets[0].contact_index, torque_scale=jnp.concatenate(lam),
+                     n_contacts=sets[0].n_contacts)
+
+
+def _merged_tables(lists, sym, *, metric, torque_scale, signed, chunk_size, buffers, shard, slots) -> list[dict]:
+    """The cells of tables of one layout (see :func:`tuple_tables`) in one stream: per table a dict of
+    full-grid ``value``, ``force_closure``, ``certified`` (NumPy) and the metric's ``label``."""
+    from mrjax.quality._epsilon import RETRY_BUFFERS, staged_passes
+
+    n = len(lists[0])
+    dtype = lists[0][0].w.dtype
     kind, norm, U, label = _metric_spec(metric, dtype)
     if buffers:
         retries = (buffers.scaled(2), buffers.scaled(4))
         retries64 = (buffers,) + retries
     else:
         retries64 = tuple(RETRY_BUFFERS)
-    combos = sorted_combinations(int(ws_list[0].w.shape[0]), len(ws_list)) if _symmetric(ws_list, symmetric) else None
+    grids = [tuple(int(ws.w.shape[0]) for ws in g) for g in lists]
+    if len(lists) == 1 and not sym[0]:
+        ws_list, combos, local = lists[0], None, [None]  # the full grid, indexed in the kernel call
+        n_cells = int(np.prod(grids[0]))
+    else:
+        # per position, the distinct sets of the tables stacked; every table's combinations offset into them
+        ws_list, offsets = [], []
+        for p in range(n):
+            distinct = list({id(g[p]): g[p] for g in lists}.values())
+            starts = np.cumsum([0] + [int(ws.w.shape[0]) for ws in distinct])
+            offsets.append({id(ws): int(s) for ws, s in zip(distinct, starts)})
+            ws_list.append(_stack(distinct))
+        local = [sorted_combinations(grid[0], n) if s else
+                 np.stack(np.meshgrid(*[np.arange(m, dtype=np.int32) for m in grid], indexing="ij"), -1).reshape(-1, n)
+                 for grid, s in zip(grids, sym)]
+        combos = np.concatenate([c + np.array([offsets[p][id(g[p])] for p in range(n)], np.int32)
+                                 for c, g in zip(local, lists)]).astype(np.int32)
+        n_cells = len(combos)
     if not buffers:
-        n_cells = len(combos) if combos is not None else int(np.prod([int(ws.w.shape[0]) for ws in ws_list]))
         staged = staged_passes(n_cells)
         buffers, retries = staged[0], staged[1:]
     n_contacts = sum(int(ws.n_contacts) for ws in ws_list)
@@ -554,36 +714,26 @@ def tuple_table(
     out = {k: np.array(v) for k, v in out.items()}
     out = _recompute_uncertified(out, ws_list, kind, norm, U, _lam_args(torque_scale, dtype), signed, retries, retries64,
                                  chunk_size, slots, combos=combos)
-    if combos is not None:
-        grid = (int(ws_list[0].w.shape[0]),) * len(ws_list)
-        out = {k: _unfold(v, combos, grid) for k, v in out.items()}
-    if not out["certified"].all():
-        import warnings
+    results, start = [], 0
+    for grid, s, c in zip(grids, sym, local):
+        if combos is None:
+            part = out
+        else:
+            part = {k: v[start : start + len(c)] for k, v in out.items()}
+            start += len(c)
+            part = {k: _unfold(v, c, grid) if s else v.reshape(grid + v.shape[1:]) for k, v in part.items()}
+        if not part["certified"].all():
+            import warnings
 
-        warnings.warn(
-            f"{int((~out['certified']).sum())} combinations could not be certified exact; "
-            "their values are lower bounds (QualityTable.certified is False there)",
-            RuntimeWarning,
-            stacklevel=2,
-        )
-    valid = np.ones(out["value"].shape, dtype=bool)
-    fcs: dict = {}
-    if len(ws_list) == 1 and kind == "epsilon" and norm == "L1":
-        fcs[id(ws_list[0])] = out["force_closure"]  # the table is the force-closure test itself
-    for r, ws in enumerate(ws_list):
-        if id(ws) not in fcs:
-            fcs[id(ws)] = _single_fc(ws, chunk_size, shard)
-        fc_r = fcs[id(ws)]
-        shape = [1] * len(ws_list)
-        shape[r] = -1
-        valid &= fc_r.reshape(shape)
-    return QualityTable(
-        value=jnp.asarray(out["value"]),
-        force_closure=jnp.asarray(out["force_closure"]),
-        valid=jnp.asarray(valid),
-        certified=jnp.asarray(out["certified"]),
-        metric=label,
-    )
+            warnings.warn(
+                f"{int((~part['certified']).sum())} combinations could not be certified exact; "
+                "their values are lower bounds (QualityTable.certified is False there)",
+                RuntimeWarning,
+                stacklevel=4,
+            )
+        results.append({"value": part["value"], "force_closure": part["force_closure"],
+                        "certified": part["certified"], "label": label})
+    return results
 
 
 def pair_table(ws1: WrenchSet, ws2: WrenchSet, metric="epsilon", **kwargs) -> QualityTable:
