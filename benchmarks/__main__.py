@@ -16,12 +16,24 @@ to them (what ``taskset -c 0`` does); results are stored as a separate machine e
 from __future__ import annotations
 
 import argparse
+import functools
 import importlib
+import signal
 import sys
 import traceback
 from pathlib import Path
 
 from benchmarks import _harness
+
+
+def _stopped(name, cmd, signum, frame):
+    """SIGTERM (a time limit): save the rows measured so far as ``<name>-partial``, then exit 124."""
+    rows = list(_harness.Rows.current or [])
+    if rows:
+        res = {"title": f"{name}: the rows measured before a time limit stopped the run", "rows": rows,
+               "notes": "partial run (SIGTERM): later rows and the benchmark's notes are missing"}
+        print("saved partial", _harness.save(f"{name}-partial", res, cmd), flush=True)
+    sys.exit(124)
 
 
 def main(argv=None) -> int:
@@ -52,6 +64,9 @@ def main(argv=None) -> int:
             mod = importlib.import_module(f"benchmarks.bench_{name}")
             cmd = "python -m benchmarks " + " ".join(([name]) + (["--quick"] if args.quick else []) + (["--x64"] if args.x64 else []) + ([f"--pin {args.pin}"] if args.pin else []))
             print(f"== {name}", flush=True)
+            _harness.Rows.current = None
+            if not args.quick:
+                signal.signal(signal.SIGTERM, functools.partial(_stopped, name, cmd))
             try:
                 res = mod.run(quick=args.quick)
             except Exception:  # noqa: BLE001

@@ -80,6 +80,32 @@ def timeit(fn, *, repeat: int = 5, number: int = 1, warmup: int = 1) -> dict:
     return {"best": times[0], "median": times[len(times) // 2], "all": times}
 
 
+class Rows(list):
+    """A benchmark's rows as it measures them: each row is printed (with the time) as it is added, and
+    ``python -m benchmarks`` saves the rows so far as ``<name>-partial`` when a time limit stops the run
+    (SIGTERM from ``timeout``), so that a run cut short on a scarce GPU still leaves its figures."""
+
+    current = None
+
+    def __init__(self, *rows):
+        super().__init__()
+        Rows.current = self
+        for r in rows:
+            self.append(r)
+
+    def append(self, row):
+        super().append(row)
+        print(f"   [{time.strftime('%H:%M:%S')}] row", row, flush=True)
+
+    def extend(self, rows):
+        for r in rows:
+            self.append(r)
+
+    def __iadd__(self, rows):
+        self.extend(rows)
+        return self
+
+
 class CompileLog:
     """Counts JAX compilations (and their trace + lowering + backend seconds) while active: tells compile from
     compute in a first call. ``with CompileLog() as log: ...``; then ``log.count``, ``log.seconds``."""

@@ -17,7 +17,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from benchmarks._harness import percentiles, pinned_cores
+from benchmarks._harness import Rows, percentiles, pinned_cores
 
 
 def _case():
@@ -103,7 +103,7 @@ def run(quick: bool) -> dict:
     cpu = jax.devices("cpu")[0]
     dev = jax.devices()[0]
     on_gpu = dev.platform != "cpu"
-    rows = []
+    rows = Rows()
     notes = []
     n_calls = 300 if quick else 5000
 

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from benchmarks._harness import timeit
+from benchmarks._harness import Rows, timeit
 
 
 def _random_tables(rng, sizes, dtype):
@@ -83,7 +83,7 @@ def run(quick: bool) -> dict:
 
     rng = np.random.default_rng(0)
     dtype = np.float32
-    rows = []
+    rows = Rows()
     repeat = 5 if quick else 30
     ps = 0.5
 

@@ -15,7 +15,7 @@ import contextlib
 
 import numpy as np
 
-from benchmarks._harness import timeit
+from benchmarks._harness import Rows, timeit
 from benchmarks.bench_epsilon import _pairs, _x64
 
 
@@ -64,7 +64,7 @@ def run(quick: bool) -> dict:
     on_gpu = jax.default_backend() != "cpu"
     B = 256 if quick else (32768 if on_gpu else 1024)
     buf = FIRST_PASSES[0]
-    rows = []
+    rows = Rows()
     for dtype in ("float32", "float64"):
         with _x64() if dtype == "float64" else contextlib.nullcontext():
             ws = _pairs(np.dtype(dtype), 45, 45) if B <= 2025 else _pairs(np.dtype(dtype), 395, 395)

@@ -17,7 +17,7 @@ import time
 
 import numpy as np
 
-from benchmarks._harness import timeit
+from benchmarks._harness import Rows, timeit
 
 
 def _grasps(rng, G, C=3):
@@ -89,10 +89,12 @@ def run(quick: bool, chunk_size: int | None = None) -> dict:
     # on a GPU also the table in two chunks (fewer lock-step passes; ~11 GB of search state in float64)
     half = -(-n_all // 16) * 8
     variants = [(chunk, 0)] + ([(half, 0), (half, 16384)] if on_gpu and not chunk_size and not quick else [])
-    rows, notes = [], []
+    rows, notes = Rows(), []
     ref_ws = None
     results = {}
-    for dtype in ("float32", "float64"):
+    size = f"{G}x{G} pairs x 48 wrenches"
+    mrows = {}  # each mrjax row is added as soon as it is measured (a run cut short keeps it); qhull ratios at the end
+    for dtype in ("float64", "float32"):  # the headline (float64) first
         ctx = _x64() if dtype == "float64" else contextlib.nullcontext()
         with ctx:
             ws = _pairs(np.dtype(dtype), G, G)
@@ -104,6 +106,11 @@ def run(quick: bool, chunk_size: int | None = None) -> dict:
                 t = timeit(lambda: jax.block_until_ready(mq.epsilon_info(ws, chunk_size=ch, slots=sl).value),
                            repeat=3 if quick else (2 if on_gpu else 1), warmup=0)
                 results[dtype, ch, sl] = (t["best"], np.asarray(info.value, np.float64))
+                label = ("mrjax exact epsilon (chunked kernel)" + ("" if ch == chunk else f", chunk {ch}")
+                         + (f", work queue of {sl} lanes" if sl else ""))
+                mrows[dtype, ch, sl] = dict(what=label, size=size, dtype=dtype, figure=t["best"] / n * 1e6,
+                                            unit="us/set", total_s=t["best"])
+                rows.append(mrows[dtype, ch, sl])
                 if (ch, sl) != (chunk, 0):
                     notes.append(f"{dtype} chunk {ch}, slots {sl}: max difference to the default "
                                  f"{float(np.max(np.abs(results[dtype, ch, sl][1] - results[dtype, chunk, 0][1]))):.1e}.")
@@ -132,16 +139,12 @@ def run(quick: bool, chunk_size: int | None = None) -> dict:
     diff64 = float(np.max(np.abs(results["float64", chunk, 0][1][sub1] - ref1)))
     diffp = float(np.max(np.abs(results["float64", chunk, 0][1][subp] - refp)))
     diff32 = float(np.max(np.abs(results["float32", chunk, 0][1][sub1] - ref1)))
-    size = f"{G}x{G} pairs x 48 wrenches"
     rows.append(dict(what="qhull epsilon, 1 core (subset, extrapolated)", size=size, dtype="float64",
                      figure=q1 * 1e6, unit="us/set", total_s=q1 * n))
     rows.append(dict(what=f"qhull epsilon, {cores} cores multiprocessing (subset, extrapolated)", size=size,
                      dtype="float64", figure=qp * 1e6, unit="us/set", total_s=qp * n))
-    for (dtype, ch, sl), (tt, _) in sorted(results.items()):
-        label = "mrjax exact epsilon (chunked kernel)" + ("" if ch == chunk else f", chunk {ch}") + (f", work queue of {sl} lanes" if sl else "")
-        rows.append(dict(what=label, size=size, dtype=dtype, figure=tt / n * 1e6,
-                         unit="us/set", total_s=tt, baseline=f"qhull {cores} cores {qp * n:.3g} s",
-                         ratio=(qp * n) / tt, ratio_1core=(q1 * n) / tt))
+    for key, (tt, _) in results.items():
+        mrows[key].update(baseline=f"qhull {cores} cores {qp * n:.3g} s", ratio=(qp * n) / tt, ratio_1core=(q1 * n) / tt)
     notes.append(
         f"max |mrjax - qhull| on the qhull subsets: float64 {max(diff64, diffp):.2e}, float32 {diff32:.2e}. "
         f"qhull timed on {len(sub1)} (1 core) and {len(subp)} (all cores) random sets of the same table and "

@@ -23,7 +23,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from benchmarks._harness import timeit
+from benchmarks._harness import Rows, timeit
 
 
 def _wrench_sets(rng, N, robots=2, contacts=3, n_edges=8):
@@ -82,7 +82,7 @@ def run(quick: bool) -> dict:
     t_ref = (time.perf_counter() - t0) / n_ref
     base_rate = 1.0 / t_ref
 
-    rows = []
+    rows = Rows()
     notes = []
     for dtype in ("float32", "float64"):
         with jax.enable_x64(dtype == "float64"):

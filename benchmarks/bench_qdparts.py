@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from benchmarks._harness import timeit
+from benchmarks._harness import Rows, timeit
 from benchmarks.bench_qdistance import _wrench_sets
 
 
@@ -36,7 +36,7 @@ def run(quick: bool) -> dict:
     slots = min(default_slots(), N)
     w_np = _wrench_sets(np.random.default_rng(0), N)
     U_np = 0.5 * np.asarray(cross_polytope(1.0))
-    rows, notes = [], []
+    rows, notes = Rows(), []
     for dtype in ("float32", "float64"):
         with jax.enable_x64(dtype == "float64"):
             w = jnp.asarray(w_np, dtype)

@@ -17,7 +17,7 @@ import time
 import jax
 import numpy as np
 
-from benchmarks._harness import timeit
+from benchmarks._harness import Rows, timeit
 
 
 def _objects():
@@ -65,7 +65,7 @@ def run(quick: bool) -> dict:
     n_x = chunk * (1 if quick else (4 if gpu else 2))
     cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)  # pinned: the cores allowed
     dtype = "float64" if jax.config.jax_enable_x64 else "float32"
-    rows = []
+    rows = Rows()
     notes = []
     closed = {}
     for hand_name in ("barrett", "jaco"):

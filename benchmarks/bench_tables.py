@@ -12,7 +12,7 @@ import time
 
 import numpy as np
 
-from benchmarks._harness import CompileLog, timeit
+from benchmarks._harness import CompileLog, Rows, timeit
 
 
 def _grasps(rng, G, C=3, mu=(0.4, 1.0)):
@@ -84,7 +84,7 @@ def run(quick: bool) -> dict:
     G = 12 if quick else 100
     on_gpu = jax.default_backend() != "cpu"
     chunk = 131072 if on_gpu else 2048
-    rows = []
+    rows = Rows()
     rng = np.random.default_rng(0)
     if not on_gpu:
         # a CPU cannot do the 10^6-triple tables in minutes: there, the pair-table schedule comparison alone
@@ -152,18 +152,23 @@ def run(quick: bool) -> dict:
                     single = timed("single", lambda: values([[w] for w in wss], torque_scale="own"))
                     return tables_and_plan(single, [[p, t] for p, t in zip(pairs, triples[1:])], triples[0])
 
-                # each twice: the first call also compiles what the warm-ups above did not reach (the recomputes of
-                # uncertified cells are padded to powers of two, and other tables leave other counts; the merged
-                # stream's stacked grasp sets are new shapes); the second is a process that has computed such
-                # tables before (a sweep). The separate calls run first, so the merged first call finds their
-                # compiled recompute kernels.
-                for how, fn in (("separate tuple_table calls", separate), ("tuple_tables, merged per robot count", merged)):
-                    for label in ("first call", "second call, kernels compiled"):
+                # The library's way (tuple_tables, merged per robot count) twice: the first call also compiles what
+                # the warm-ups above did not reach (the stacked grasp sets are new shapes; the recomputes of
+                # uncertified cells are padded to powers of two, and other tables leave other counts); the second
+                # is a process that has computed such tables before (a sweep). Then the baseline, one tuple_table
+                # call per table, once to compile and once measured.
+                for how, fn, labels in (("tuple_tables, merged per robot count", merged,
+                                         ("first call", "second call, kernels compiled")),
+                                        ("separate tuple_table calls (baseline)", separate,
+                                         (None, "second call, kernels compiled"))):
+                    for label in labels:
                         for d in (parts, compiles, compile_s):
                             d.clear()
                         t0 = time.perf_counter()
                         _, tables = fn()
                         t_e2e = time.perf_counter() - t0
+                        if label is None:
+                            continue
                         rows.append(dict(what=f"end to end, {how}: true + all own tables (3 robots) + nine approaches "
                                               f"({label})",
                                          size=f"{G}^3", dtype=dtype, figure=t_e2e, unit="s",

@@ -28,9 +28,11 @@ for item in $names; do
   echo "== $n (limit ${lim}s)" | tee -a "$log"
   pin=""
   case "$n" in pin-*) n=${n#pin-}; pin="--pin 1";; esac
-  timeout "$lim" python3 -m benchmarks "$n" $pin >>"$log" 2>&1
+  # SIGTERM at the limit: the benchmark saves the rows so far as <name>-partial (benchmarks/_harness.Rows);
+  # killed 30 s later if it cannot get there (a long compile)
+  timeout -k 30 "$lim" python3 -m benchmarks "$n" $pin >>"$log" 2>&1
   echo "rc $? $(date +%T)" | tee -a "$log"
-  grep -E "figure|saved|Error|error" "$log" | tail -n 3
+  grep -E "\] row|saved|Error|error" "$log" | tail -n 3 | cut -c1-400
   # the device tool returns at most 8 files: one tar of every result, refreshed after each benchmark
   if [ -n "${OUT:-}" ]; then tar cf "$OUT/results.tar" benchmarks/results/*.json BENCHMARKS.md 2>/dev/null; fi
 done
