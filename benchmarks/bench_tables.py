@@ -108,8 +108,9 @@ def run(quick: bool) -> dict:
                              certified=cert))
             if dtype == "float32":
                 # End to end, as the approaches need it: the true table, every robot's own pair and triple
-                # tables (Ch. 4.3), the tables container and all nine approaches. Kernels compiled above
-                # (the own triple tables share the true table's shape) plus one pair-table warm-up.
+                # tables (Ch. 4.3), the tables container and all nine approaches. Warm-ups: the true table above
+                # (the separate own triple tables share its shapes), one pair table and one single table; the
+                # merged stream's stacked grasp sets are other shapes, compiled in its first call.
                 jax.block_until_ready(mq.tuple_table([wss[0], wss[0]], "epsilon", chunk_size=chunk).value)
                 jax.block_until_ready(mq.single_table(wss[0]).value)
                 r1, r2, r3 = (rng.random(G).astype(dtype) for _ in range(3))

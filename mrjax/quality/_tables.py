@@ -110,17 +110,20 @@ def grasp_bucket(n: int) -> int:
     return max(8, 1 << (int(n) - 1).bit_length())
 
 
+def _grasp_lams(ws: WrenchSet) -> jax.Array:
+    """``(G,)`` the torque scale of each grasp of ``ws`` (a scalar one broadcast), in the wrenches' dtype."""
+    return jnp.broadcast_to(jnp.asarray(ws.torque_scale, ws.w.dtype), ws.w.shape[:1])
+
+
 def _padded_sets(ws_list: Sequence[WrenchSet]) -> tuple:
     """The robots' wrench sets with the grasp axis padded to :func:`grasp_bucket` (empty grasps, lambda 1) and a
     per-grasp torque scale: the arguments of the chunk evaluators (:func:`_chunk_fn`)."""
     out = []
     for ws in ws_list:
-        g = int(ws.w.shape[0])
-        pad = grasp_bucket(g) - g
-        lam = jnp.broadcast_to(jnp.asarray(ws.torque_scale, ws.w.dtype), (g,))
+        pad = grasp_bucket(ws.w.shape[0]) - int(ws.w.shape[0])
         out.append(dataclasses.replace(
             ws, w=jnp.pad(ws.w, ((0, pad), (0, 0), (0, 0))), mask=jnp.pad(ws.mask, ((0, pad), (0, 0))),
-            torque_scale=jnp.pad(lam, (0, pad), constant_values=1.0)))
+            torque_scale=jnp.pad(_grasp_lams(ws), (0, pad), constant_values=1.0)))
     return tuple(out)
 
 
@@ -547,9 +550,7 @@ def tuple_table(
     """
     ws_list = _as_list(wrench_sets)
     for r, ws in enumerate(ws_list):
-        if ws.w.dtype != ws_list[0].w.dtype:
-            raise InputError(f"wrench_sets[{r}]: expected dtype {ws_list[0].w.dtype} (that of wrench_sets[0]), got "
-                             f"{ws.w.dtype}")
+        _check_dtype(ws, ws_list[0], f"wrench_sets[{r}]", "wrench_sets[0]")
     return tuple_tables([ws_list], metric, torque_scale=torque_scale, signed=signed, chunk_size=chunk_size,
                         buffers=buffers, shard=shard, slots=slots, symmetric=symmetric)[0]
 
@@ -617,9 +618,7 @@ def tuple_tables(
         if len(g) != n:
             raise InputError(f"groups[{k}]: expected {n} wrench sets (the robot count of groups[0]), got {len(g)}")
         for r, ws in enumerate(g):
-            if ws.w.dtype != lists[0][0].w.dtype:
-                raise InputError(f"groups[{k}][{r}]: expected dtype {lists[0][0].w.dtype} (that of groups[0][0]), "
-                                 f"got {ws.w.dtype}")
+            _check_dtype(ws, lists[0][0], f"groups[{k}][{r}]", "groups[0][0]")
     _check_torque_scale(torque_scale)
     if slots is not None and (not isinstance(slots, (int, np.integer)) or isinstance(slots, bool) or slots < 0):
         raise InputError(f"slots: expected None or an int >= 0 (0: lock-step vmap), got {slots!r}")
@@ -658,6 +657,12 @@ def tuple_tables(
     return tables
 
 
+def _check_dtype(ws: WrenchSet, ref: WrenchSet, name: str, ref_name: str):
+    """The tables' wrench sets share one dtype: ``ws`` (argument ``name``) that of ``ref`` (``ref_name``)."""
+    if ws.w.dtype != ref.w.dtype:
+        raise InputError(f"{name}: expected dtype {ref.w.dtype} (that of {ref_name}), got {ws.w.dtype}")
+
+
 def _layout(ws: WrenchSet) -> tuple:
     """What wrench sets stacked into one grasp set must share: wrench count, contact count, contact index, dtype."""
     return (int(ws.w.shape[1]), int(ws.n_contacts), str(ws.w.dtype), np.asarray(ws.contact_index).tobytes())
@@ -667,9 +672,9 @@ def _stack(sets: Sequence[WrenchSet]) -> WrenchSet:
     """One grasp set of ``sets`` (same layout) one after the other along the grasp axis."""
     if len(sets) == 1:
         return sets[0]
-    lam = [jnp.broadcast_to(jnp.asarray(ws.torque_scale, ws.w.dtype), ws.w.shape[:1]) for ws in sets]
     return WrenchSet(w=jnp.concatenate([ws.w for ws in sets]), mask=jnp.concatenate([ws.mask for ws in sets]),
-                     contact_index=sets[0].contact_index, torque_scale=jnp.concatenate(lam),
+                     contact_index=sets[0].contact_index,
+                     torque_scale=jnp.concatenate([_grasp_lams(ws) for ws in sets]),
                      n_contacts=sets[0].n_contacts)
 
 
