@@ -448,10 +448,19 @@ def test_float64_lost_precision_is_joggled():
     W = np.load(Path(__file__).parent / "data" / "epsilon_lost_precision_f64.npy")
     assert W.shape == (144, 6) and W.dtype == np.float64
     cidx = jnp.arange(144) // 8
-    raw = epsilon_kernel(jnp.asarray(W), jnp.ones(144, bool), cidx, None, n_contacts=18, norm="L1",
-                         buffers=eps_mod.RETRY_BUFFERS[-1])
-    assert bool(raw.lost_precision) and not bool(raw.certified)  # the case still needs the joggle
+    kw = dict(n_contacts=18, norm="L1", buffers=eps_mod.RETRY_BUFFERS[-1])
+    raw = epsilon_kernel(jnp.asarray(W), jnp.ones(144, bool), cidx, None, **kw)
     ref = qhull_epsilon(W)[0]
+    # whether the exact coplanarity is met depends on the CPU's rounding (FMA contraction, vector width): the
+    # raw search either flags it (never certified then) or certifies qhull's value
+    if bool(raw.lost_precision):
+        assert not bool(raw.certified)
+    else:
+        assert bool(raw.certified) and abs(float(raw.value) - ref) <= 1e-9
+    # the joggled wrenches are searched without loss on any CPU, within sqrt(6) * 1e-12 * max|w| of exact
+    jog = epsilon_kernel(jnp.asarray(joggle(W, np.ones(144, bool))), jnp.ones(144, bool), cidx, None, **kw)
+    assert bool(jog.certified) and not bool(jog.lost_precision)
+    assert abs(float(jog.value) - ref) <= 1e-9
     ws = mq.WrenchSet(w=jnp.asarray(np.stack([W, W])), mask=jnp.ones((2, 144), bool), contact_index=cidx,
                       torque_scale=jnp.asarray(1.0), n_contacts=18)
     info = mq.epsilon_info(ws)
