@@ -474,3 +474,24 @@ def test_de_presorted_completions_equal_in_kernel_sort():
             got_u = np.asarray(_approaches._scores("E", unsorted.single[0], unsorted.own[0], pre, 0.5))
             np.testing.assert_allclose(got * w_sum, ref, rtol=1e-13, atol=1e-15)
             np.testing.assert_allclose(got, got_u, rtol=1e-14, atol=1e-15)
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_plan_top_ranks_an_approachs_choices(seed):
+    # CZ's top k are the k largest feasible true qualities (NumPy sort as the reference); every approach's
+    # rows are distinct feasible combinations and its first row is plan()'s choice
+    t = random_tables(seed, S2, p_coll=0.3, p_invalid=0.2)
+    feas, true = np.asarray(t.feasible), np.asarray(t.true)
+    k = min(5, int(feas.sum()))
+    top = mco.plan_top("CZ", t, 5)
+    assert top.shape == (k, 2)
+    np.testing.assert_allclose(true[tuple(top.T)], np.sort(true[feas])[::-1][:k])
+    for a in ("DI", "DA", "DE", "SDE"):
+        rows = mco.plan_top(a, t, 4)
+        assert np.array_equal(rows[0], np.asarray(mco.plan(a, t)))
+        assert all(feas[tuple(r)] for r in rows) and len({tuple(r) for r in rows}) == len(rows)
+    # asking for more than exist returns every feasible combination once
+    all_rows = mco.plan_top("DE", t, int(feas.sum()) + 3)
+    assert len(all_rows) == int(feas.sum())
+    with pytest.raises(InputError, match="k"):
+        mco.plan_top("CZ", t, 0)

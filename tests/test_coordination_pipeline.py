@@ -123,6 +123,8 @@ def test_cli_pipeline_is_default():
     a = ap.parse_args(["experiment", "1"])
     assert not a.synthetic and a.backend == "mujoco"
     assert ap.parse_args(["experiment", "3", "--backend", "mjx", "--synthetic"]).backend == "mjx"
+    lift = ap.parse_args(["lift", "--object", "chair_4kg", "-n", "20"])
+    assert (lift.object, lift.n, lift.top, lift.approaches) == ("chair_4kg", 20, 3, "CZ,DI,DA,DE")
 
 
 def test_identical_hands_give_an_exactly_symmetric_true_table(provider):
@@ -142,3 +144,36 @@ def test_identical_hands_give_an_exactly_symmetric_true_table(provider):
             w = np.concatenate([wa, wb])
             w[:, 3:] /= np.linalg.norm(np.concatenate([pa, pb]), axis=-1).max()
             assert float(true[x, y]) == pytest.approx(_qhull_eps(w), abs=1e-7), (x, y)
+
+
+def test_lift_experiment_lifts_each_approachs_top_grasps(provider, tmp_path):
+    """Ch. 6.2.5 in simulation: the rows are the approaches' top feasible grasps with their true ε, each
+    lifted by mrjax.sim.lift_test (the same metrics as a direct call), and the files are written."""
+    import json
+
+    from mrjax.sim import LiftConfig, lift_test
+
+    cfg = LiftConfig(n_pushes=1, hold_time=0.3, weight_time=0.3, release_time=0.3)
+    t = provider("household5", ["barrett", "jaco"], N)
+    feas, true = np.asarray(t.feasible), np.asarray(t.true)
+    res = mco.lift_experiment("household5", ["barrett", "jaco"], N, approaches=("CZ", "DE"), top=2, config=cfg,
+                              tables_fn=provider, out=tmp_path)
+    rows = res["rows"]
+    cz = [r for r in rows if r["approach"] == "CZ"]
+    assert len(cz) == min(2, int(feas.sum()))
+    np.testing.assert_allclose([r["epsilon"] for r in cz], np.sort(true[feas])[::-1][: len(cz)])
+    for r in rows:
+        assert feas[tuple(r["choice"])] and r["epsilon"] == pytest.approx(float(true[tuple(r["choice"])]))
+        assert all(np.isfinite(r[m]) for m in ("M1", "M2", "M3", "M4", "M5")) and 0.0 <= r["M4"] <= 1.0
+    if rows:
+        hands = [provider.hand("barrett"), provider.hand("jaco")]
+        gs = [provider.grasps("household5", h, N) for h in ("barrett", "jaco")]
+        direct = lift_test(hands, provider.object("household5"), gs, tuple(rows[0]["choice"]), config=cfg)
+        assert direct.as_dict()["M1"] == pytest.approx(rows[0]["M1"], abs=1e-12)
+    saved = json.loads((tmp_path / "lift_experiment" / "results.json").read_text())
+    assert saved["rows"] == json.loads(json.dumps(rows)) and saved["source"] == "pipeline"
+    assert (tmp_path / "lift_experiment" / "table.md").read_text().count("\n| ") == len(rows) + 1  # + the header
+    with pytest.raises(InputError, match="top"):
+        mco.lift_experiment("household5", ["barrett", "jaco"], N, top=0, tables_fn=provider)
+    with pytest.raises(InputError, match="tables_fn"):
+        mco.lift_experiment("household5", ["barrett", "jaco"], N, tables_fn=lambda *a, **k: t)

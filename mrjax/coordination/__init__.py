@@ -3,9 +3,12 @@
 - :func:`tables_from_arrays` / :func:`quality_tables` build :class:`CoordinationTables`.
 - :func:`plan` (one approach) and :func:`plan_all` (all nine in one kernel) decide.
 - ``APPROACHES``: CZ (4.1-4.2), DIB, DI, DA, DE (4.3-4.11), SDIB, SDI, SDA, SDE (4.12-4.19).
+- :func:`plan_top` (an approach's k best combinations) and :func:`lift_experiment`
+  (Ch. 6.2.5: the top grasps of CZ, DI, DA, DE lifted in MuJoCo, M1-M5 beside ε).
 """
 
 from mrjax.coordination._approaches import APPROACHES, Plans, de_weights, plan, plan_all, plan_batch
+from mrjax.coordination._lift import lift_experiment, plan_top
 from mrjax.coordination._observe import ObservationNoise, nearest_hypothesis, sample_observation_noise
 from mrjax.coordination._tables import CoordinationTables, permute_robots, quality_tables, tables_from_arrays
 
@@ -15,11 +18,13 @@ __all__ = [
     "ObservationNoise",
     "Plans",
     "de_weights",
+    "lift_experiment",
     "nearest_hypothesis",
     "permute_robots",
     "plan",
     "plan_all",
     "plan_batch",
+    "plan_top",
     "quality_tables",
     "sample_observation_noise",
     "tables_from_arrays",

@@ -1,4 +1,4 @@
-"""``mrjax experiment 1|2|3|4|5`` and ``mrjax sweep`` (registered by mrjax.cli).
+"""``mrjax experiment 1|2|3|4|5``, ``mrjax lift`` and ``mrjax sweep`` (registered by mrjax.cli).
 
 ``mrjax experiment k`` builds its tables from the grasp pipeline (planner, closing,
 exact qualities; :mod:`mrjax.coordination._pipeline`); ``--synthetic`` uses the planar world.
@@ -67,6 +67,19 @@ def _sweep(args) -> int:
     return 0
 
 
+def _lift(args) -> int:
+    from mrjax.coordination._lift import lift_experiment
+    from mrjax.coordination._pipeline import PipelineTables
+
+    hands = [h.strip() for h in args.hands.split(",") if h.strip()]
+    tf = PipelineTables(backend=args.backend, verbose=not args.quiet)
+    res = lift_experiment(args.object, hands, args.n, approaches=args.approaches.split(","), top=args.top,
+                          ps=args.ps, tables_fn=tf, out=args.out)
+    print(res["markdown"])
+    print("\n".join(f"wrote {f}" for f in res["files"]))
+    return 0
+
+
 def register(subparsers) -> None:
     """Add ``experiment`` and ``sweep`` to the ``mrjax`` command line."""
     p = subparsers.add_parser("experiment", help="rerun an experiment of Ch. 5.2 (Tables 5.1-5.8)")
@@ -84,6 +97,18 @@ def register(subparsers) -> None:
     p.add_argument("--sigma-rot", type=float, default=0.0, help="observation rotation noise [rad]")
     p.add_argument("--seed", type=int, default=0)
     p.set_defaults(func=_experiment)
+
+    lp = subparsers.add_parser("lift", help="Ch. 6.2.5 in simulation: top grasps per approach lifted, M1-M5 vs ε")
+    lp.add_argument("--object", default="table_1.9kg", help="object (table_1.9kg: Object 3, chair_4kg: Object 5)")
+    lp.add_argument("--hands", default="barrett,jaco", help="comma-separated hand names, one per robot")
+    lp.add_argument("-n", "--n", type=int, default=30, help="hypotheses per hand")
+    lp.add_argument("--approaches", default="CZ,DI,DA,DE")
+    lp.add_argument("--top", type=int, default=3, help="grasps per approach (3 in the dissertation)")
+    lp.add_argument("--ps", type=float, default=0.5)
+    lp.add_argument("--backend", default="mujoco", choices=("mujoco", "mujoco-mp", "mjx"))
+    lp.add_argument("--quiet", action="store_true")
+    lp.add_argument("--out", default="mrjax_out")
+    lp.set_defaults(func=_lift)
 
     s = subparsers.add_parser("sweep", help="approaches x objects x hands x tasks x PS x noise, batched")
     s.add_argument("--objects", default="box,household5")

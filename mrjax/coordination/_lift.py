@@ -1,0 +1,135 @@
+"""The physical coordination experiment of Ch. 6.2.5 in simulation: top cooperative grasps per approach, lifted.
+
+The dissertation executed, for two objects (Object 3, the 1.9 kg table, and
+Object 5, the 4 kg chair), the top three cooperative grasps of CZ, DI, DA and DE
+on two arms and recorded the experimental metrics M1-M5 beside the wrench
+space metric ε (Tables 6.2-6.3). :func:`lift_experiment` does the same on
+mrjax's pipeline: hypotheses, closing and exact tables
+(:class:`mrjax.coordination._pipeline.PipelineTables`), the approaches' top
+grasps (:func:`plan_top`) and :func:`mrjax.sim.lift_test` for each, and it
+reports how well ε ranks the lifts (Spearman's rank correlation of ε with
+M1 and M4, as the dissertation's discussion compares them).
+
+"Top k" of an approach: its choice, then its choice once the earlier choices
+are removed from the feasible combinations, and so on (the dissertation does
+not define it further; for CZ these are the k best feasible combinations).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+from typing import Optional, Sequence
+
+import numpy as np
+
+from mrjax._errors import InputError
+from mrjax._io import atomic_write_json, atomic_write_text
+
+#: The dissertation's physical experiment compared these approaches (Tables 6.2-6.3).
+LIFT_APPROACHES = ("CZ", "DI", "DA", "DE")
+
+
+def plan_top(approach: str, tables, k: int = 3, *, ps: float = 0.5, noise=None, key=None) -> np.ndarray:
+    """``(k', N)`` the ``k`` best combinations of one approach, best first (``k' < k`` when fewer are feasible).
+
+    The i-th row is the approach's choice (:func:`mrjax.coordination.plan`) on ``tables`` with rows ``0..i-1``
+    removed from ``tables.feasible``.
+
+    >>> import numpy as np
+    >>> from mrjax.coordination import tables_from_arrays
+    >>> q = np.array([0.3, 0.9, 0.5]); pair = np.add.outer(q, q)
+    >>> plan_top("CZ", tables_from_arrays([q, q], [pair, pair], pair), 3).tolist()
+    [[1, 2], [2, 1], [0, 1]]
+    """
+    from mrjax.coordination._approaches import plan
+
+    if not isinstance(k, (int, np.integer)) or isinstance(k, bool) or k < 1:
+        raise InputError(f"k: expected an int >= 1, got {k!r}")
+    feasible = np.array(tables.feasible, dtype=bool)
+    rows = []
+    for _ in range(int(k)):
+        t = dataclasses.replace(tables, feasible=feasible.copy())
+        c = np.asarray(plan(approach, t, ps=ps, noise=noise, key=key))
+        if np.any(c < 0):
+            break
+        rows.append(c)
+        feasible[tuple(c)] = False
+    return np.array(rows, dtype=np.int64).reshape(-1, tables.n_robots)
+
+
+def _spearman(a, b) -> Optional[float]:
+    from scipy.stats import spearmanr
+
+    a, b = np.asarray(a, float), np.asarray(b, float)
+    if len(a) < 3 or np.ptp(a) == 0 or np.ptp(b) == 0:
+        return None
+    return float(spearmanr(a, b).statistic)
+
+
+def lift_experiment(obj: str = "table_1.9kg", hands: Sequence[str] = ("barrett", "jaco"), n_hypotheses: int = 30, *,
+                    approaches: Sequence[str] = LIFT_APPROACHES, top: int = 3, ps: float = 0.5, config=None,
+                    tables_fn=None, out=None) -> dict:
+    """Ch. 6.2.5 (Tables 6.2-6.3) in simulation: M1-M5 of each approach's top cooperative grasps, beside ε.
+
+    Args:
+        obj: object name (``"table_1.9kg"`` is Object 3, ``"chair_4kg"`` Object 5).
+        hands: hand names, one per robot (the dissertation: a Barrett and a Jaco hand).
+        n_hypotheses: hypotheses per hand.
+        approaches: coordination approaches to execute.
+        top: grasps per approach (3 in the dissertation).
+        ps: probability of success of DE (4.10).
+        config: :class:`mrjax.sim.LiftConfig`.
+        tables_fn: a :class:`mrjax.coordination._pipeline.PipelineTables` (default: MuJoCo C closing).
+        out: folder for ``lift_experiment/results.json`` and ``table.md`` (written atomically), or None.
+
+    Returns:
+        dict with ``rows`` (approach, rank, choice, epsilon, M1-M5, lifted), ``spearman`` (ε vs M1 and M4
+        over all rows), ``markdown`` and ``files``.
+    """
+    from mrjax.coordination._pipeline import PipelineTables, _model_name
+    from mrjax.sim import LiftConfig, lift_test
+
+    if not isinstance(top, (int, np.integer)) or isinstance(top, bool) or top < 1:
+        raise InputError(f"top: expected an int >= 1, got {top!r}")
+    cfg = config or LiftConfig()
+    tf = tables_fn or PipelineTables(backend="mujoco")
+    if not isinstance(tf, PipelineTables):
+        raise InputError("tables_fn: expected a PipelineTables (the lift needs the closed grasps)")
+    hands = list(hands)
+    tables = tf(obj, hands, n_hypotheses)
+    grasps = [tf.grasps(obj, h, n_hypotheses) for h in hands]
+    hand_models = [tf.hand(h) for h in hands]
+    o = tf.object(obj)
+    true = np.asarray(tables.true)
+    rows, done = [], {}
+    for a in approaches:
+        for rank, c in enumerate(plan_top(a, tables, top, ps=ps), 1):
+            key = tuple(int(x) for x in c)
+            if key not in done:  # approaches often share grasps: each combination is lifted once
+                done[key] = lift_test(hand_models, o, grasps, key, config=cfg).as_dict()
+            rows.append({"approach": a, "rank": rank, "choice": list(key), "epsilon": float(true[key]),
+                         **done[key]})
+    eps = [r["epsilon"] for r in rows]
+    spear = {"epsilon_vs_M1": _spearman(eps, [r["M1"] for r in rows]),
+             "epsilon_vs_M4": _spearman(eps, [r["M4"] for r in rows])}
+    lines = [f"Cooperative lifts ({_model_name(obj)}, {' + '.join(hands)}, {n_hypotheses} hypotheses each; "
+             f"MuJoCo physics, Ch. 6.2.3 metrics)", "",
+             "| grasp | ε | M1 (deg) | M2 (deg) | M3 (deg) | M4 (0-1) | M5 (cm) | lifted |",
+             "|---|---|---|---|---|---|---|---|"]
+    for r in rows:
+        lines.append(f"| {r['approach']}-{r['rank']} | {r['epsilon']:.4f} | {r['M1']:.2f} | {r['M2']:.2f} | "
+                     f"{r['M3']:.2f} | {r['M4']:.2f} | {r['M5']:.2f} | {'yes' if r['lifted'] else 'no'} |")
+    fmt = lambda v: "n/a" if v is None else f"{v:+.2f}"  # noqa: E731
+    lines += ["", f"Spearman rank correlation over these grasps: ε vs M1 {fmt(spear['epsilon_vs_M1'])} "
+              f"(negative: higher ε, less tilt), ε vs M4 {fmt(spear['epsilon_vs_M4'])}."]
+    md = "\n".join(lines) + "\n"
+    result = {"object": _model_name(obj), "hands": hands, "n_hypotheses": int(n_hypotheses), "ps": float(ps),
+              "source": "pipeline", "config": dataclasses.asdict(cfg), "rows": rows, "spearman": spear,
+              "markdown": md, "files": []}
+    if out is not None:
+        d = Path(out) / "lift_experiment"
+        atomic_write_json(d / "results.json", {k: v for k, v in result.items() if k != "files"})
+        atomic_write_text(d / "table.md", md)
+        result["files"] = [str(d / "results.json"), str(d / "table.md")]
+    return result
