@@ -278,3 +278,25 @@ def test_tuple_tables_bad_inputs(robots):
         mq.tuple_tables([[wss[0]], [w32]])
     with pytest.raises(InputError, match=r"wrench_sets\[1\]: expected dtype float64"):
         mq.tuple_table([wss[0], w32])
+
+
+def test_uncertified_warning_points_at_the_callers_line(robots, monkeypatch):
+    # whichever public entry point is called (pair_table, tuple_table, tuple_tables: 2-4 frames deep), the
+    # warning about uncertified cells is attributed to the user's line, not to a file inside mrjax
+    from mrjax.quality import _tables
+
+    _, wss = robots
+    orig = _tables._recompute_uncertified
+
+    def one_uncertified(out, *args, **kwargs):
+        out = orig(out, *args, **kwargs)
+        out["certified"].flat[0] = False
+        return out
+
+    monkeypatch.setattr(_tables, "_recompute_uncertified", one_uncertified)
+    for call in (lambda: mq.pair_table(wss[0], wss[1], chunk_size=CHUNK),
+                 lambda: mq.tuple_table([wss[0], wss[1]], chunk_size=CHUNK),
+                 lambda: mq.tuple_tables([[wss[0], wss[1]]], chunk_size=CHUNK)):
+        with pytest.warns(RuntimeWarning, match="could not be certified exact") as rec:
+            call()
+        assert len(rec) >= 1 and {w.filename for w in rec} == {__file__}  # (the validity tables warn too)

@@ -30,7 +30,7 @@ import jax.numpy as jnp
 import numpy as np
 from jax import lax
 
-from mrjax._errors import InputError
+from mrjax._errors import InputError, warn_user
 from mrjax._precision import as_float64, float64_scope
 from mrjax.quality._containers import WrenchSet
 from mrjax.quality._table import QualityTable
@@ -728,14 +728,8 @@ def _merged_tables(lists, sym, *, metric, torque_scale, signed, chunk_size, buff
             start += len(c)
             part = {k: _unfold(v, c, grid) if s else v.reshape(grid + v.shape[1:]) for k, v in part.items()}
         if not part["certified"].all():
-            import warnings
-
-            warnings.warn(
-                f"{int((~part['certified']).sum())} combinations could not be certified exact; "
-                "their values are lower bounds (QualityTable.certified is False there)",
-                RuntimeWarning,
-                stacklevel=4,
-            )
+            warn_user(f"{int((~part['certified']).sum())} combinations could not be certified exact; "
+                      "their values are lower bounds (QualityTable.certified is False there)")
         results.append({"value": part["value"], "force_closure": part["force_closure"],
                         "certified": part["certified"], "label": label})
     return results
