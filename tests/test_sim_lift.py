@@ -158,3 +158,21 @@ def test_lift_bad_inputs(box_grasps):
     failed = dataclasses.replace(grasps[1], ok=np.zeros(1, bool))
     with pytest.raises(InputError, match="failed to close"):
         lift_test(hands, obj, [grasps[0], failed], (0, 0))
+
+
+def test_three_robots_lift_together(box_grasps):
+    # N = 3 (as Exp. 4): a third hand on the top face; the lift holds with the hands' friction, and with
+    # mu = 0.01 on every hand nothing carries the weight (the top hand only presses down)
+    hands, obj, grasps = box_grasps
+    top = load_hand("jaco")
+    a, yv = np.array([0.0, 0.0, -1.0]), np.array([0.0, 1.0, 0.0])
+    q = np.zeros(4)
+    mujoco.mju_mat2Quat(q, np.stack([np.cross(yv, a), yv, a], axis=1).ravel())
+    hyp = Hypotheses(poses=np.array([[0.0, 0.0, 0.3, *q]]), preshape=np.zeros((1, 0)), approach=a[None],
+                     embodiment="jaco")
+    g3 = close_hands(top, obj, hyp, backend="mujoco")
+    assert bool(g3.ok[0])
+    res = lift_test([*hands, top], obj, [*grasps, g3], (0, 0, 0))
+    assert res.lifted and res.m4 == 1.0 and res.slip.shape == (3, 3) and res.below_table.shape == (3,)
+    cfg = LiftConfig(hand_friction=(0.01, 0.01, 0.01))
+    assert not lift_test([*hands, top], obj, [*grasps, g3], (0, 0, 0), config=cfg).lifted

@@ -26,13 +26,15 @@ Step 6. **M4**: a 5 N force applied three times, each at one of three object
    horizontally outward (``push_direction="radial"``; ``"down"`` hooks it
    downwards). Each trial is scored 0 for a grasp or lift failure (the object
    back near the table or a hand without contact), 0.5 for slip in both
-   hands, 0.75 for slip in one hand, 1 for no slip; M4 is their mean. Slip in
+   hands (two or more of N > 2), 0.75 for slip in one hand, 1 for no slip;
+   M4 is their mean. Slip in
    a hand: a material point of the object at one of that hand's contacts moved
    more than ``slip_tol`` relative to the palm during the trial (force and
    settling) — rotation about a hand's own contacts is no slip there. A trial
    on an object that is no longer held is not run (score 0).
 Step 7. **M5**: the palms lower the object back, the fingers open, the object
-   settles (a dropped object: the fingers open first, then the palms go down); M5 [cm] is the mean displacement of the object's support points
+   settles (a dropped object: the fingers open first, then the palms go
+   down); M5 [cm] is the mean displacement of the object's support points
    ("measured from the center of each leg ... and averaged"): the centroids
    of the connected bottom faces of the mesh (one per leg) in the object's
    initial and final pose; the centre of mass for an object without a flat
@@ -163,7 +165,8 @@ class LiftResult:
     Attributes:
         m1, m2, m3: [deg] tilt after the lift, with 200 g at the centre of mass, with 350 g at the
             farthest point.
-        m4: mean score of the force disturbances (0 failure, 0.5 slip in both hands, 0.75 in one, 1 none).
+        m4: mean score of the force disturbances (0 failure, 0.5 slip in both hands or in two or more of
+            N > 2, 0.75 in one, 1 none).
         m5: [cm] mean displacement of the support points after lowering and releasing.
         lifted: the object rose at least half the lift height and every hand kept contact.
         push_scores: ``(n_pushes,)`` each disturbance's score.
@@ -304,7 +307,8 @@ def lift_scene_xml(hands: Sequence, obj, poses, joints, *, config: LiftConfig | 
     ET.SubElement(root, "option", timestep=f"{cfg.timestep:.9g}", gravity=f"0 0 {-GRAVITY}", cone="elliptic",
                   impratio="10", integrator="implicitfast",
                   noslip_iterations=str(cfg.noslip_iterations))
-    ET.SubElement(ET.SubElement(root, "default"), "geom", solref=f"{max(cfg.contact_timeconst, 2 * cfg.timestep):.9g} 1")
+    solref = f"{max(cfg.contact_timeconst, 2 * cfg.timestep):.9g} 1"
+    ET.SubElement(ET.SubElement(root, "default"), "geom", solref=solref)
     assets, geoms = object_elements(obj, geometry)
     wb = ET.Element("worldbody")
     zmin = float(np.asarray(obj.mesh.vertices)[:, 2].min())
@@ -338,7 +342,7 @@ def lift_scene_xml(hands: Sequence, obj, poses, joints, *, config: LiftConfig | 
         palm.insert(0, ET.Element("freejoint", name=pre + "palm_free"))
         wb.append(palm)
         ET.SubElement(equality, "weld", name=pre + "arm", body1=pre + "target", body2=palm.get("name"),
-                      solref=f"{max(cfg.contact_timeconst, 2 * cfg.timestep):.9g} 1")
+                      solref=solref)
         hm = hand.mj_model()
         closing = {f.prox for f in hand.fingers} | {f.dist for f in hand.fingers}
         for j, name in enumerate(hand.joint_names):
