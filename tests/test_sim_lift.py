@@ -176,3 +176,14 @@ def test_three_robots_lift_together(box_grasps):
     assert res.lifted and res.m4 == 1.0 and res.slip.shape == (3, 3) and res.below_table.shape == (3,)
     cfg = LiftConfig(hand_friction=(0.01, 0.01, 0.01))
     assert not lift_test([*hands, top], obj, [*grasps, g3], (0, 0, 0), config=cfg).lifted
+
+
+def test_lift_tests_in_processes_equal_serial(box_grasps):
+    hands, obj, grasps = box_grasps
+    cfg = LiftConfig(n_pushes=1, hold_time=0.2, weight_time=0.2, release_time=0.2)
+    combos = np.zeros((2, 2), int)
+    serial = lift_tests(hands, obj, grasps, combos, config=cfg)
+    par = lift_tests(hands, obj, grasps, combos, config=cfg, processes=2)
+    assert [r.as_dict() for r in par] == [r.as_dict() for r in serial]
+    with pytest.raises(InputError, match="processes"):
+        lift_tests(hands, obj, grasps, combos, processes=0)

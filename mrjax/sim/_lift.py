@@ -62,6 +62,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import os
 import xml.etree.ElementTree as ET
 from typing import Sequence
 
@@ -550,6 +551,11 @@ def lift_test(hands: Sequence, obj, grasps: Sequence, index, *, config: LiftConf
     if not isinstance(cfg, LiftConfig):
         raise InputError(f"config: expected a LiftConfig, got {type(cfg).__name__}")
     poses, joints = _check_grasps(hands, grasps, index, obj, cfg)
+    return _lift_one(hands, obj, poses, joints, cfg, geometry)
+
+
+def _lift_one(hands, obj, poses, joints, cfg: LiftConfig, geometry: str) -> LiftResult:
+    """The procedure of :func:`lift_test` on checked palm poses and joint angles (one per hand)."""
     run = _Run(hands, obj, poses, joints, cfg, geometry)
     h = cfg.lift_height
     # Step 2: grip on the table; Step 3: the synchronized lift; Step 4: M1 after a hold
@@ -624,10 +630,36 @@ def lift_test(hands: Sequence, obj, grasps: Sequence, index, *, config: LiftConf
                       trace_pos=np.array(run.pos).reshape(-1, 3), trace_tilt=np.array(run.tilt))
 
 
+def _lift_worker(job):
+    hands, obj, cases, cfg, geometry = job
+    return [_lift_one(hands, obj, poses, joints, cfg, geometry) for poses, joints in cases]
+
+
 def lift_tests(hands: Sequence, obj, grasps: Sequence, combos, *, config: LiftConfig | None = None,
-               geometry: str = "auto") -> list[LiftResult]:
-    """:func:`lift_test` for each row of ``combos`` ``(K, N)`` (grasp indices per robot), one after another."""
+               geometry: str = "auto", processes: int | None = 1) -> list[LiftResult]:
+    """:func:`lift_test` for each row of ``combos`` ``(K, N)`` (grasp indices per robot).
+
+    Args:
+        processes: worker processes (``None``: every core); 1 runs the lifts one after another here. Each
+            worker gets an equal share of the rows; the results are the same as serial ones (same order).
+    """
     c = np.asarray(combos)
     if c.ndim != 2 or c.shape[1] != len(hands) or not np.issubdtype(c.dtype, np.integer):
         raise InputError(f"combos: expected an int array (K, {len(hands)}), got {c.dtype} {c.shape}")
-    return [lift_test(hands, obj, grasps, row, config=config, geometry=geometry) for row in c]
+    if processes is not None and (not isinstance(processes, (int, np.integer)) or isinstance(processes, bool)
+                                  or processes < 1):
+        raise InputError(f"processes: expected None or an int >= 1, got {processes!r}")
+    cfg = config or LiftConfig()
+    if not isinstance(cfg, LiftConfig):
+        raise InputError(f"config: expected a LiftConfig, got {type(cfg).__name__}")
+    cases = [_check_grasps(hands, grasps, row, obj, cfg) for row in c]
+    n = min(len(cases), processes or os.cpu_count() or 1)
+    if n <= 1:
+        return [_lift_one(hands, obj, poses, joints, cfg, geometry) for poses, joints in cases]
+    import multiprocessing as mp
+
+    parts = np.array_split(np.arange(len(cases)), n)
+    jobs = [(list(hands), obj, [cases[i] for i in part], cfg, geometry) for part in parts]
+    with mp.get_context("spawn").Pool(n) as pool:
+        out = pool.map(_lift_worker, jobs)
+    return [r for part in out for r in part]
