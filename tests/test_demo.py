@@ -25,6 +25,13 @@ def test_demo_end_to_end_small(tmp_path):
     assert "| CZ |" in (out / "demo.md").read_text()
     for g in res["grasps"]:
         assert g["hypotheses"] == 6 and 0 <= g["force_closure"] <= g["closed"] <= 6
+    # the CZ and DE grasps lifted in MuJoCo (Ch. 6.2.3): every metric present, M4 in [0, 1]
+    for name in ("CZ", "DE"):
+        if plans[name]["ok"]:
+            m = res["lifts"][name]
+            assert all(np.isfinite(m[k]) for k in ("M1", "M2", "M3", "M5")) and 0.0 <= m["M4"] <= 1.0
+            assert m["M4"] == 0.0 or m["lifted"]
+    assert ("## Lift tests" in (out / "demo.md").read_text()) == bool(res["lifts"])
 
 
 def test_quality_demo(tmp_path):

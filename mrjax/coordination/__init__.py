@@ -5,10 +5,12 @@
 - ``APPROACHES``: CZ (4.1-4.2), DIB, DI, DA, DE (4.3-4.11), SDIB, SDI, SDA, SDE (4.12-4.19).
 - :func:`plan_top` (an approach's k best combinations) and :func:`lift_experiment`
   (Ch. 6.2.5: the top grasps of CZ, DI, DA, DE lifted in MuJoCo, M1-M5 beside ε).
+- :func:`grasp_reachability` / :func:`reachable_grasps`: which grasps an arm reaches (IK; Ch. 6.2.2).
 """
 
 from mrjax.coordination._approaches import APPROACHES, Plans, de_weights, plan, plan_all, plan_batch
 from mrjax.coordination._lift import lift_experiment, plan_top
+from mrjax.coordination._reach import grasp_reachability, reachable_grasps
 from mrjax.coordination._observe import ObservationNoise, nearest_hypothesis, sample_observation_noise
 from mrjax.coordination._tables import CoordinationTables, permute_robots, quality_tables, tables_from_arrays
 
@@ -18,6 +20,7 @@ __all__ = [
     "ObservationNoise",
     "Plans",
     "de_weights",
+    "grasp_reachability",
     "lift_experiment",
     "nearest_hypothesis",
     "permute_robots",
@@ -26,6 +29,7 @@ __all__ = [
     "plan_batch",
     "plan_top",
     "quality_tables",
+    "reachable_grasps",
     "sample_observation_noise",
     "tables_from_arrays",
 ]

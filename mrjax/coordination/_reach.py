@@ -1,0 +1,105 @@
+"""Reachability of grasps by each robot's arm (Ch. 6.2.2: "the reachability and collision checks are performed
+in a centralized manner ... to filter out the unreachable or colliding grasps for the object pose").
+
+:func:`grasp_reachability` asks the arm's damped least-squares IK (:func:`mrjax.kinematics.ik_dls`, jitted and
+batched) for every closed grasp's palm pose, from several start configurations at once, and calls a grasp
+reachable when one of them converges within the joint limits; :func:`reachable_grasps` marks the others failed
+(``GraspSet.ok``), so that :func:`mrjax.coordination.quality_tables` makes them invalid for every approach, as the
+dissertation filtered its grasp sets before coordinating.
+
+Frames: the grasps' palm poses are in the object frame; ``T_obj_base`` places the arm's base in that frame and
+``T_ee_palm`` is the hand's mount on the arm's end-effector site (default identity: the palm frame is the site
+frame). Written here because reachability of a grasp set is glue between mrjax's IK and its grasp sets.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from mrjax._errors import InputError
+
+
+def _as_T(T, name: str) -> np.ndarray:
+    T = np.asarray(T, dtype=float)
+    if T.shape != (4, 4) or not np.all(np.isfinite(T)):
+        raise InputError(f"{name}: expected a finite (4, 4) homogeneous transform, got shape {T.shape}")
+    R = T[:3, :3]
+    if not (np.allclose(R.T @ R, np.eye(3), atol=1e-6) and np.allclose(T[3], [0, 0, 0, 1]) and np.linalg.det(R) > 0):
+        raise InputError(f"{name}: expected a rigid transform (rotation block orthonormal, last row 0 0 0 1)")
+    return T
+
+
+def _pose_to_T(poses: np.ndarray) -> np.ndarray:
+    """``(G, 7)`` position + quaternion wxyz -> ``(G, 4, 4)``."""
+    from scipy.spatial.transform import Rotation
+
+    T = np.tile(np.eye(4), (len(poses), 1, 1))
+    q = poses[:, 3:] / np.linalg.norm(poses[:, 3:], axis=1, keepdims=True)
+    T[:, :3, :3] = Rotation.from_quat(q[:, [1, 2, 3, 0]]).as_matrix()
+    T[:, :3, 3] = poses[:, :3]
+    return T
+
+
+def grasp_reachability(grasps, arm, T_obj_base, *, T_ee_palm=None, restarts: int = 32, seed: int = 0,
+                       tol_pos: float = 1e-3, tol_rot: float = 1e-2, max_iters: int = 300):
+    """Which grasps of ``grasps`` the arm can reach: ``(reachable (G,) bool, q (G, n) joint solution)``.
+
+    Args:
+        grasps: a :class:`mrjax.sim.GraspSet` (palm poses in the object frame).
+        arm: a :class:`mrjax.kinematics.Arm` (``load_arm("jaco")``, ``load_arm("kuka_lwr4p")``).
+        T_obj_base: ``(4, 4)`` the arm's base in the object frame.
+        T_ee_palm: ``(4, 4)`` the palm frame in the arm's end-effector site frame (default identity).
+        restarts: start configurations per grasp (the first is the middle of the joint ranges, the rest
+            uniform in the limits, from ``seed``); all are solved in one batched IK call.
+        tol_pos, tol_rot: [m], [rad] convergence tolerances of the IK.
+        max_iters: IK iteration cap.
+
+    Returns:
+        ``reachable``: a start converged (failed closings are never reachable); ``q``: the converged joint
+        angles of the first start that converged (NaN where none did).
+
+    Raises:
+        InputError: a bad transform, ``restarts < 1``, or grasps without ``poses``.
+    """
+    import jax.numpy as jnp
+
+    from mrjax.kinematics import ik_dls
+
+    if not isinstance(restarts, (int, np.integer)) or isinstance(restarts, bool) or restarts < 1:
+        raise InputError(f"restarts: expected an int >= 1, got {restarts!r}")
+    poses = np.asarray(grasps.poses, dtype=float) if hasattr(grasps, "poses") and hasattr(grasps, "ok") else None
+    if poses is None or poses.ndim != 2 or poses.shape[1] != 7:
+        raise InputError(f"grasps: expected a GraspSet with poses (G, 7), got {type(grasps).__name__}")
+    T_ob = _as_T(T_obj_base, "T_obj_base")
+    T_ep = np.eye(4) if T_ee_palm is None else _as_T(T_ee_palm, "T_ee_palm")
+    ok = np.asarray(grasps.ok, dtype=bool) & np.all(np.isfinite(poses), axis=1)
+    safe = np.where(ok[:, None], poses, np.array([0, 0, 0, 1.0, 0, 0, 0]))
+    # target of the end-effector site in the base frame: T_base_ee = T_base_obj T_obj_palm T_palm_ee
+    T_target = np.linalg.inv(T_ob)[None] @ _pose_to_T(safe) @ np.linalg.inv(T_ep)[None]
+    dtype = np.asarray(arm.q_min).dtype
+    lo, hi = np.asarray(arm.q_min, float), np.asarray(arm.q_max, float)
+    rng = np.random.default_rng(seed)
+    starts = np.concatenate([((lo + hi) / 2)[None], rng.uniform(lo, hi, size=(restarts - 1, len(lo)))])
+    G = len(poses)
+    q0 = np.broadcast_to(starts[:, None], (restarts, G, len(lo))).astype(dtype)
+    Tt = np.broadcast_to(T_target[None], (restarts, G, 4, 4)).astype(dtype)
+    q, info = ik_dls(arm, jnp.asarray(Tt), jnp.asarray(q0), tol_pos=tol_pos, tol_rot=tol_rot, max_iters=max_iters)
+    conv = np.asarray(info.converged) & ok[None]
+    reachable = conv.any(axis=0)
+    first = np.argmax(conv, axis=0)
+    q_sol = np.where(reachable[:, None], np.asarray(q)[first, np.arange(G)], np.nan)
+    return reachable, q_sol
+
+
+def reachable_grasps(grasps, arm, T_obj_base, **kwargs):
+    """``grasps`` with ``ok`` False where :func:`grasp_reachability` finds no arm configuration, and the mask.
+
+    Returns:
+        ``(GraspSet, reachable (G,) bool)``.
+    """
+    import jax.numpy as jnp
+
+    reach, _ = grasp_reachability(grasps, arm, T_obj_base, **kwargs)
+    return dataclasses.replace(grasps, ok=jnp.asarray(np.asarray(grasps.ok, dtype=bool) & reach)), reach
