@@ -125,6 +125,8 @@ def test_cli_pipeline_is_default():
     assert ap.parse_args(["experiment", "3", "--backend", "mjx", "--synthetic"]).backend == "mjx"
     lift = ap.parse_args(["lift", "--object", "chair_4kg", "-n", "20"])
     assert (lift.object, lift.n, lift.top, lift.approaches) == ("chair_4kg", 20, 3, "CZ,DI,DA,DE")
+    c = ap.parse_args(["constraints", "--poses", "4"])
+    assert (c.object, c.poses, c.base_distance) == ("table_1.9kg", 4, 0.65)
 
 
 def test_identical_hands_give_an_exactly_symmetric_true_table(provider):
@@ -177,3 +179,35 @@ def test_lift_experiment_lifts_each_approachs_top_grasps(provider, tmp_path):
         mco.lift_experiment("household5", ["barrett", "jaco"], N, top=0, tables_fn=provider)
     with pytest.raises(InputError, match="tables_fn"):
         mco.lift_experiment("household5", ["barrett", "jaco"], N, tables_fn=lambda *a, **k: t)
+
+
+def test_constraints_experiment_filters_unreachable_grasps(provider, tmp_path):
+    """Ch. 6.2.2 (Table 6.1) in simulation: per pose the reachable grasps, CZ's best is the pose's maximum
+    (100 %), every approach is at most that, and the arms' bases stand opposite each other facing the object."""
+    import json
+
+    from mrjax.coordination._constraints import base_poses, constraints_experiment
+
+    obj = provider.object("household5")
+    b0, b1 = base_poses(obj, 2, base_distance=0.6)
+    zmin = float(np.asarray(obj.mesh.vertices)[:, 2].min())
+    for T in (b0, b1):  # on the floor, 0.6 m from the vertical axis, x axis towards it
+        assert T[2, 3] == pytest.approx(zmin) and np.hypot(*T[:2, 3]) == pytest.approx(0.6)
+        np.testing.assert_allclose(T[:2, 0], -T[:2, 3] / 0.6, atol=1e-12)
+    np.testing.assert_allclose(b0[:3, 3], -b1[:3, 3] + [0, 0, 2 * zmin], atol=1e-12)
+    turned = base_poses(obj, 2, base_distance=0.6, yaw=np.pi / 2)[0]  # the object turned by +90 deg
+    np.testing.assert_allclose(turned[:2, 3], [0.0, 0.6], atol=1e-12)
+    res = constraints_experiment("household5", ["barrett", "jaco"], N, n_poses=2, top=2, tables_fn=provider,
+                                 out=tmp_path)
+    oks = [int(np.sum(np.asarray(provider.grasps("household5", h, N).ok))) for h in ("barrett", "jaco")]
+    for p in res["poses"]:
+        assert all(0 <= c <= o for c, o in zip(p["reachable"], oks))
+        if p["kept"]:
+            assert p["top"]["CZ"][0] == pytest.approx(p["max"]) and p["max"] > 0
+            assert all(v <= p["max"] + 1e-12 for a in p["top"] for v in p["top"][a])
+    for a, vals in res["average"].items():
+        assert all(v is None or 0.0 <= v <= 100.0 + 1e-9 for v in vals), a
+    saved = json.loads((tmp_path / "constraints_experiment" / "results.json").read_text())
+    assert saved["average"] == json.loads(json.dumps(res["average"]))
+    with pytest.raises(InputError, match="hands"):
+        constraints_experiment("household5", ["barrett", "shadow"], N, tables_fn=provider)

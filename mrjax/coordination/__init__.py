@@ -5,10 +5,12 @@
 - ``APPROACHES``: CZ (4.1-4.2), DIB, DI, DA, DE (4.3-4.11), SDIB, SDI, SDA, SDE (4.12-4.19).
 - :func:`plan_top` (an approach's k best combinations) and :func:`lift_experiment`
   (Ch. 6.2.5: the top grasps of CZ, DI, DA, DE lifted in MuJoCo, M1-M5 beside ε).
-- :func:`grasp_reachability` / :func:`reachable_grasps`: which grasps an arm reaches (IK; Ch. 6.2.2).
+- :func:`grasp_reachability` / :func:`reachable_grasps`: which grasps an arm reaches (IK), and
+  :func:`constraints_experiment` (Ch. 6.2.2, Table 6.1: two arms, eight object poses).
 """
 
 from mrjax.coordination._approaches import APPROACHES, Plans, de_weights, plan, plan_all, plan_batch
+from mrjax.coordination._constraints import constraints_experiment
 from mrjax.coordination._lift import lift_experiment, plan_top
 from mrjax.coordination._reach import grasp_reachability, reachable_grasps
 from mrjax.coordination._observe import ObservationNoise, nearest_hypothesis, sample_observation_noise
@@ -19,6 +21,7 @@ __all__ = [
     "CoordinationTables",
     "ObservationNoise",
     "Plans",
+    "constraints_experiment",
     "de_weights",
     "grasp_reachability",
     "lift_experiment",

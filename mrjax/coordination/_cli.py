@@ -1,4 +1,4 @@
-"""``mrjax experiment 1|2|3|4|5``, ``mrjax lift`` and ``mrjax sweep`` (registered by mrjax.cli).
+"""``mrjax experiment 1|2|3|4|5``, ``mrjax lift``, ``mrjax constraints`` and ``mrjax sweep`` (registered by mrjax.cli).
 
 ``mrjax experiment k`` builds its tables from the grasp pipeline (planner, closing,
 exact qualities; :mod:`mrjax.coordination._pipeline`); ``--synthetic`` uses the planar world.
@@ -80,6 +80,19 @@ def _lift(args) -> int:
     return 0
 
 
+def _constraints(args) -> int:
+    from mrjax.coordination._constraints import constraints_experiment
+    from mrjax.coordination._pipeline import PipelineTables
+
+    hands = [h.strip() for h in args.hands.split(",") if h.strip()]
+    tf = PipelineTables(backend=args.backend, verbose=not args.quiet)
+    res = constraints_experiment(args.object, hands, args.n, n_poses=args.poses, top=args.top, ps=args.ps,
+                                 base_distance=args.base_distance, tables_fn=tf, out=args.out)
+    print(res["markdown"])
+    print("\n".join(f"wrote {f}" for f in res["files"]))
+    return 0
+
+
 def register(subparsers) -> None:
     """Add ``experiment`` and ``sweep`` to the ``mrjax`` command line."""
     p = subparsers.add_parser("experiment", help="rerun an experiment of Ch. 5.2 (Tables 5.1-5.8)")
@@ -109,6 +122,20 @@ def register(subparsers) -> None:
     lp.add_argument("--quiet", action="store_true")
     lp.add_argument("--out", default="mrjax_out")
     lp.set_defaults(func=_lift)
+
+    cp = subparsers.add_parser("constraints", help="Ch. 6.2.2 in simulation: reachable grasps of two arms over "
+                               "object poses, top grasps per approach as % of the maximum (Table 6.1)")
+    cp.add_argument("--object", default="table_1.9kg")
+    cp.add_argument("--hands", default="barrett,jaco", help="hands on their arms (barrett: LWR4+, jaco: Jaco)")
+    cp.add_argument("-n", "--n", type=int, default=30, help="hypotheses per hand")
+    cp.add_argument("--poses", type=int, default=8, help="object poses, 360/poses degrees apart")
+    cp.add_argument("--top", type=int, default=3)
+    cp.add_argument("--ps", type=float, default=0.5)
+    cp.add_argument("--base-distance", type=float, default=0.65, help="arm base to object axis [m]")
+    cp.add_argument("--backend", default="mujoco", choices=("mujoco", "mujoco-mp", "mjx"))
+    cp.add_argument("--quiet", action="store_true")
+    cp.add_argument("--out", default="mrjax_out")
+    cp.set_defaults(func=_constraints)
 
     s = subparsers.add_parser("sweep", help="approaches x objects x hands x tasks x PS x noise, batched")
     s.add_argument("--objects", default="box,household5")

@@ -127,9 +127,15 @@ def lift_experiment(obj: str = "table_1.9kg", hands: Sequence[str] = ("barrett",
     result = {"object": _model_name(obj), "hands": hands, "n_hypotheses": int(n_hypotheses), "ps": float(ps),
               "source": "pipeline", "config": dataclasses.asdict(cfg), "rows": rows, "spearman": spear,
               "markdown": md, "files": []}
+    return save_result(result, out, "lift_experiment")
+
+
+def save_result(result: dict, out, name: str) -> dict:
+    """Write ``result`` (without ``files``) to ``out/name/results.json`` and its ``markdown`` to
+    ``out/name/table.md``, atomically, and list them in ``result["files"]``; nothing when ``out`` is None."""
     if out is not None:
-        d = Path(out) / "lift_experiment"
+        d = Path(out) / name
         atomic_write_json(d / "results.json", {k: v for k, v in result.items() if k != "files"})
-        atomic_write_text(d / "table.md", md)
+        atomic_write_text(d / "table.md", result["markdown"])
         result["files"] = [str(d / "results.json"), str(d / "table.md")]
     return result

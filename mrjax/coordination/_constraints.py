@@ -1,0 +1,144 @@
+"""Ch. 6.2.2, Experiment 1 (effect of constraints, Table 6.1) in simulation: reachability by two arms.
+
+The dissertation placed each object in eight poses 45 degrees apart between two arms stationed opposite each
+other, removed the grasps the arms could not reach (and colliding ones), discarded poses where a robot had fewer
+than two reachable grasps, and reported the ε of the top three cooperative grasps of each approach as a
+percentage of the maximum, averaged over the remaining poses (Table 6.1; "the ranking ... is DI < DA < DE",
+with larger differences than without constraints).
+
+:func:`constraints_experiment` does this with mrjax's models: the closed grasps of both hands
+(:class:`mrjax.coordination._pipeline.PipelineTables`), each pose's reachable subset
+(:func:`mrjax.coordination.grasp_reachability`), the exact tables of the reachable grasps
+(:func:`mrjax.coordination.quality_tables`) and each approach's top grasps (:func:`mrjax.coordination.plan_top`).
+
+Set-up (choices where the dissertation gives none, stated here): a KUKA LWR4+ carrying the Barrett hand and a
+Kinova Jaco arm carrying its own hand, bases on the floor (the object's support plane) at ``base_distance``
+(0.65 m) on either side of the object along x, each facing it; the Barrett palm sits 84 mm along the LWR's flange
+axis (the BH-282's wrist-to-palm distance D_w), the Jaco palm at the Jaco's end-effector site (the published DH
+table's D6 ends at the hand). Turning the object by ``yaw`` is the same as turning both bases by ``-yaw`` about
+the object's vertical axis. Arm links are not collision-checked against the object (the dissertation planned
+collision-free paths with an RRT; mrjax does not plan arm paths).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Sequence
+
+import numpy as np
+
+from mrjax._errors import InputError
+
+#: arm and hand-mount offset [m] along the end-effector z axis, per hand
+MOUNTS = {"barrett": ("kuka_lwr4p", 0.084), "jaco": ("jaco", 0.0)}
+
+
+def _Rz(a: float) -> np.ndarray:
+    c, s = np.cos(a), np.sin(a)
+    T = np.eye(4)
+    T[:2, :2] = [[c, -s], [s, c]]
+    return T
+
+
+def base_poses(obj, n_robots: int = 2, *, base_distance: float = 0.65, yaw: float = 0.0) -> list[np.ndarray]:
+    """``(4, 4)`` base poses in the object frame of ``n_robots`` arms on the floor around the object, evenly
+    spaced in azimuth (two: opposite each other on the x axis), each base's x axis towards the object; the object
+    turned by ``yaw`` about its vertical axis."""
+    zmin = float(np.asarray(obj.mesh.vertices)[:, 2].min())
+    out = []
+    for r in range(n_robots):
+        az = np.pi + 2 * np.pi * r / n_robots  # robot 0 at -x, facing +x
+        T = _Rz(az + np.pi)
+        T[:3, 3] = [base_distance * np.cos(az), base_distance * np.sin(az), zmin]
+        out.append(_Rz(-yaw) @ T)
+    return out
+
+
+def constraints_experiment(obj: str = "table_1.9kg", hands: Sequence[str] = ("barrett", "jaco"),
+                           n_hypotheses: int = 30, *, n_poses: int = 8, approaches: Sequence[str] = ("CZ", "DI", "DA", "DE"),
+                           top: int = 3, ps: float = 0.5, base_distance: float = 0.65, min_reachable: int = 2,
+                           tables_fn=None, out=None) -> dict:
+    """Table 6.1 in simulation: top-``top`` ε of each approach as % of the pose's maximum, over reachable poses.
+
+    Args:
+        obj: object name (``"table_1.9kg"``: Object 3, ``"chair_4kg"``: Object 5).
+        hands: hand names (each must be in :data:`MOUNTS`).
+        n_hypotheses: hypotheses per hand.
+        n_poses: object poses, ``360 / n_poses`` degrees apart (8: 45 degrees).
+        approaches, top, ps: the approaches, how many grasps each, DE's PS (4.10).
+        base_distance: [m] from the object's vertical axis to each arm's base.
+        min_reachable: a pose counts when every robot reaches at least this many closed grasps (2).
+        tables_fn: a :class:`PipelineTables` (default: MuJoCo C closing).
+        out: folder for ``constraints_experiment/results.json`` and ``table.md``, or None.
+
+    Returns:
+        dict with per-pose ``poses`` (yaw, reachable counts, kept, each approach's top ε), ``average``
+        (approach -> % of maximum per rank, over the kept poses), ``markdown`` and ``files``.
+    """
+    import jax.numpy as jnp
+
+    from mrjax import kinematics as mk
+    from mrjax.coordination._lift import plan_top, save_result
+    from mrjax.coordination._pipeline import PipelineTables, _model_name
+    from mrjax.coordination._reach import grasp_reachability
+    from mrjax.coordination._tables import quality_tables
+
+    hands = list(hands)
+    for h in hands:
+        if h not in MOUNTS:
+            raise InputError(f"hands: expected hands with a known arm mount {sorted(MOUNTS)}, got {h!r}")
+    for name, v in (("n_poses", n_poses), ("top", top), ("min_reachable", min_reachable)):
+        if not isinstance(v, (int, np.integer)) or isinstance(v, bool) or v < 1:
+            raise InputError(f"{name}: expected an int >= 1, got {v!r}")
+    tf = tables_fn or PipelineTables(backend="mujoco")
+    if not isinstance(tf, PipelineTables):
+        raise InputError("tables_fn: expected a PipelineTables (the experiment needs the closed grasps)")
+    o = tf.object(obj)
+    grasps = [tf.grasps(obj, h, n_hypotheses) for h in hands]
+    hand_models = [tf.hand(h) for h in hands]
+    arms = [mk.load_arm(MOUNTS[h][0]) for h in hands]
+    mounts = []
+    for h in hands:
+        T = np.eye(4)
+        T[2, 3] = MOUNTS[h][1]
+        mounts.append(T)
+    poses = []
+    for k in range(int(n_poses)):
+        yaw = 2 * np.pi * k / n_poses
+        bases = base_poses(o, len(hands), base_distance=base_distance, yaw=yaw)
+        reach = [grasp_reachability(g, a, T, T_ee_palm=m)[0] for g, a, T, m in zip(grasps, arms, bases, mounts)]
+        counts = [int(r.sum()) for r in reach]
+        entry = {"yaw_deg": float(np.degrees(yaw)), "reachable": counts, "kept": min(counts) >= min_reachable,
+                 "top": {}}
+        if entry["kept"]:
+            filtered = [dataclasses.replace(g, ok=jnp.asarray(np.asarray(g.ok, bool) & r)) for g, r in zip(grasps, reach)]
+            tables = quality_tables(filtered, "epsilon", hands=hand_models, obj=o)
+            true = np.asarray(tables.true)
+            for a in approaches:
+                entry["top"][a] = [float(true[tuple(c)]) for c in plan_top(a, tables, top, ps=ps)]
+            feas = np.asarray(tables.feasible)
+            entry["max"] = float(true[feas].max()) if feas.any() else 0.0
+            entry["kept"] = entry["max"] > 0  # a pose without any feasible pair says nothing about the approaches
+        poses.append(entry)
+    kept = [p for p in poses if p["kept"]]
+    average = {}
+    for a in approaches:
+        average[a] = []
+        for rank in range(int(top)):
+            vals = [100.0 * p["top"][a][rank] / p["max"] for p in kept if len(p["top"][a]) > rank]
+            average[a].append(float(np.mean(vals)) if vals else None)
+    fmt = lambda v: "–" if v is None else f"{v:.1f}"  # noqa: E731
+    lines = [f"Effect of constraints ({_model_name(obj)}, {' + '.join(hands)} on "
+             f"{' + '.join(MOUNTS[h][0] for h in hands)}, {n_hypotheses} hypotheses each, {n_poses} poses; "
+             f"{len(kept)} kept)", "", "| approach | " + " | ".join(f"top {r + 1} (% of max)" for r in range(top)) + " |",
+             "|---|" + "---|" * top]
+    for a in approaches:
+        lines.append(f"| {a} | " + " | ".join(fmt(v) for v in average[a]) + " |")
+    lines += ["", "| pose (yaw) | reachable grasps per robot | kept |", "|---|---|---|"]
+    for p in poses:
+        lines.append(f"| {p['yaw_deg']:.0f}° | {p['reachable']} | {'yes' if p['kept'] else 'no'} |")
+    md = "\n".join(lines) + "\n"
+    result = {"object": _model_name(obj), "hands": hands, "arms": [MOUNTS[h][0] for h in hands],
+              "n_hypotheses": int(n_hypotheses), "ps": float(ps), "base_distance": float(base_distance),
+              "source": "pipeline", "poses": poses, "average": average, "markdown": md, "files": []}
+    return save_result(result, out, "constraints_experiment")
