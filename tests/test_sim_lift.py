@@ -187,3 +187,10 @@ def test_lift_tests_in_processes_equal_serial(box_grasps):
     assert [r.as_dict() for r in par] == [r.as_dict() for r in serial]
     with pytest.raises(InputError, match="processes"):
         lift_tests(hands, obj, grasps, combos, processes=0)
+
+
+def test_diverged_simulation_is_an_error_not_a_reset(box_grasps):
+    # MuJoCo silently resets a diverged simulation (mjWARN_BADQACC); lift_test must not report metrics then
+    hands, obj, grasps = box_grasps
+    with pytest.raises(FloatingPointError, match="diverged"):
+        lift_test(hands, obj, grasps, (0, 0), config=LiftConfig(fingertip_force=1e12, squeeze=1e-6))

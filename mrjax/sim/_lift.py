@@ -501,8 +501,10 @@ class _Run:
                 self.t.append(d.time)
                 self.pos.append(pos)
                 self.tilt.append(tilt_deg(R))
-            if not np.all(np.isfinite(d.qpos)):
-                raise FloatingPointError("the lift simulation diverged (non-finite state)")
+            if d.warning[mujoco.mjtWarning.mjWARN_BADQACC].number or not np.all(np.isfinite(d.qpos)):
+                # MuJoCo resets a diverged simulation to its initial state: metrics after that would be wrong
+                raise FloatingPointError(f"lift_test: the MuJoCo simulation diverged at t = {d.time:.3f} s "
+                                         "(try a smaller LiftConfig.timestep)")
 
     def tilt_now(self):
         return tilt_deg(self.obj_pose()[1])
