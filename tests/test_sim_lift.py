@@ -135,6 +135,8 @@ def test_lift_tests_runs_each_combination(box_grasps):
 
 def test_lift_bad_inputs(box_grasps):
     hands, obj, grasps = box_grasps
+    with pytest.raises(InputError, match=r"hands\[1\]: expected a mrjax.models.Hand"):
+        lift_test([hands[0], "jaco"], obj, grasps, (0, 0))
     with pytest.raises(InputError, match="index"):
         lift_test(hands, obj, grasps, (0, 1))
     with pytest.raises(InputError, match="index"):

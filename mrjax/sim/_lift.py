@@ -372,6 +372,11 @@ def _check_grasps(hands, grasps, index, obj, config=None):
     if not isinstance(grasps, (list, tuple)) or len(grasps) != len(hands):
         raise InputError(f"grasps: expected a list of {len(hands)} GraspSet (one per hand), got "
                          f"{type(grasps).__name__}{'' if not hasattr(grasps, '__len__') else f' of {len(grasps)}'}")
+    from mrjax.models._hands import Hand
+
+    for r, hand in enumerate(hands):
+        if not isinstance(hand, Hand):
+            raise InputError(f"hands[{r}]: expected a mrjax.models.Hand (load_hand), got {type(hand).__name__}")
     idx = np.asarray(index)
     if idx.shape != (len(hands),) or not np.issubdtype(idx.dtype, np.integer):
         raise InputError(f"index: expected {len(hands)} ints (one grasp index per robot), got {index!r}")
