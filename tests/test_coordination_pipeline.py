@@ -125,6 +125,7 @@ def test_cli_pipeline_is_default():
     assert ap.parse_args(["experiment", "3", "--backend", "mjx", "--synthetic"]).backend == "mjx"
     lift = ap.parse_args(["lift", "--object", "chair_4kg", "-n", "20"])
     assert (lift.object, lift.n, lift.top, lift.approaches) == ("chair_4kg", 20, 3, "CZ,DI,DA,DE")
+    assert not lift.reachable and ap.parse_args(["lift", "--reachable", "--yaw", "45"]).yaw == 45.0
     c = ap.parse_args(["constraints", "--poses", "4"])
     assert (c.object, c.poses, c.base_distance) == ("table_1.9kg", 4, 0.65)
 
@@ -175,6 +176,18 @@ def test_lift_experiment_lifts_each_approachs_top_grasps(provider, tmp_path):
     saved = json.loads((tmp_path / "lift_experiment" / "results.json").read_text())
     assert saved["rows"] == json.loads(json.dumps(rows)) and saved["source"] == "pipeline"
     assert (tmp_path / "lift_experiment" / "table.md").read_text().count("\n| ") == len(rows) + 1  # + the header
+    # with the arms: only reachable grasps are lifted, at the pose of best reachability
+    from mrjax.coordination._constraints import reachable_sets
+
+    res = mco.lift_experiment("household5", ["barrett", "jaco"], N, approaches=("CZ",), top=1, config=cfg,
+                              reachable=True, tables_fn=provider)
+    pose = res["reachability"]
+    sets, counts = reachable_sets(provider.object("household5"), ["barrett", "jaco"],
+                                  [provider.grasps("household5", h, N) for h in ("barrett", "jaco")],
+                                  yaw_deg=pose["yaw_deg"])
+    assert counts == pose["reachable"]
+    for r in res["rows"]:
+        assert all(bool(np.asarray(s.ok)[i]) for s, i in zip(sets, r["choice"]))
     with pytest.raises(InputError, match="top"):
         mco.lift_experiment("household5", ["barrett", "jaco"], N, top=0, tables_fn=provider)
     with pytest.raises(InputError, match="tables_fn"):

@@ -74,7 +74,7 @@ def _lift(args) -> int:
     hands = [h.strip() for h in args.hands.split(",") if h.strip()]
     tf = PipelineTables(backend=args.backend, verbose=not args.quiet)
     res = lift_experiment(args.object, hands, args.n, approaches=args.approaches.split(","), top=args.top,
-                          ps=args.ps, tables_fn=tf, out=args.out)
+                          ps=args.ps, reachable=args.reachable, yaw_deg=args.yaw, tables_fn=tf, out=args.out)
     print(res["markdown"])
     print("\n".join(f"wrote {f}" for f in res["files"]))
     return 0
@@ -118,6 +118,10 @@ def register(subparsers) -> None:
     lp.add_argument("--approaches", default="CZ,DI,DA,DE")
     lp.add_argument("--top", type=int, default=3, help="grasps per approach (3 in the dissertation)")
     lp.add_argument("--ps", type=float, default=0.5)
+    lp.add_argument("--reachable", action="store_true",
+                    help="only grasps the arms reach (Barrett on an LWR4+, Jaco on a Jaco arm; see mrjax constraints)")
+    lp.add_argument("--yaw", type=float, default=None,
+                    help="--reachable: object pose [deg] (default: the pose of 8 with the best reachability)")
     lp.add_argument("--backend", default="mujoco", choices=("mujoco", "mujoco-mp", "mjx"))
     lp.add_argument("--quiet", action="store_true")
     lp.add_argument("--out", default="mrjax_out")

@@ -54,6 +54,37 @@ def base_poses(obj, n_robots: int = 2, *, base_distance: float = 0.65, yaw: floa
     return out
 
 
+def _mounts(hands) -> tuple[list, list]:
+    """Each hand's arm and its palm mount on the arm's end-effector site (:data:`MOUNTS`)."""
+    from mrjax import kinematics as mk
+
+    for h in hands:
+        if h not in MOUNTS:
+            raise InputError(f"hands: expected hands with a known arm mount {sorted(MOUNTS)}, got {h!r}")
+    arms, mounts = [], []
+    for h in hands:
+        arms.append(mk.load_arm(MOUNTS[h][0]))
+        T = np.eye(4)
+        T[2, 3] = MOUNTS[h][1]
+        mounts.append(T)
+    return arms, mounts
+
+
+def reachable_sets(obj, hands: Sequence[str], grasps: Sequence, *, yaw_deg: float = 0.0,
+                   base_distance: float = 0.65) -> tuple[list, list[int]]:
+    """The grasp sets with ``ok`` False where the robot's arm cannot reach the grasp, for the object turned by
+    ``yaw_deg``, and the reachable count per robot (the set-up of :func:`constraints_experiment`)."""
+    import jax.numpy as jnp
+
+    from mrjax.coordination._reach import grasp_reachability
+
+    arms, mounts = _mounts(hands)
+    bases = base_poses(obj, len(hands), base_distance=base_distance, yaw=np.radians(yaw_deg))
+    reach = [grasp_reachability(g, a, T, T_ee_palm=m)[0] for g, a, T, m in zip(grasps, arms, bases, mounts)]
+    sets = [dataclasses.replace(g, ok=jnp.asarray(np.asarray(g.ok, bool) & r)) for g, r in zip(grasps, reach)]
+    return sets, [int(r.sum()) for r in reach]
+
+
 def constraints_experiment(obj: str = "table_1.9kg", hands: Sequence[str] = ("barrett", "jaco"),
                            n_hypotheses: int = 30, *, n_poses: int = 8, approaches: Sequence[str] = ("CZ", "DI", "DA", "DE"),
                            top: int = 3, ps: float = 0.5, base_distance: float = 0.65, min_reachable: int = 2,
@@ -75,18 +106,12 @@ def constraints_experiment(obj: str = "table_1.9kg", hands: Sequence[str] = ("ba
         dict with per-pose ``poses`` (yaw, reachable counts, kept, each approach's top ε), ``average``
         (approach -> % of maximum per rank, over the kept poses), ``markdown`` and ``files``.
     """
-    import jax.numpy as jnp
-
-    from mrjax import kinematics as mk
     from mrjax.coordination._lift import plan_top, save_result
     from mrjax.coordination._pipeline import PipelineTables, _model_name
-    from mrjax.coordination._reach import grasp_reachability
     from mrjax.coordination._tables import quality_tables
 
     hands = list(hands)
-    for h in hands:
-        if h not in MOUNTS:
-            raise InputError(f"hands: expected hands with a known arm mount {sorted(MOUNTS)}, got {h!r}")
+    _mounts(hands)
     for name, v in (("n_poses", n_poses), ("top", top), ("min_reachable", min_reachable)):
         if not isinstance(v, (int, np.integer)) or isinstance(v, bool) or v < 1:
             raise InputError(f"{name}: expected an int >= 1, got {v!r}")
@@ -96,22 +121,12 @@ def constraints_experiment(obj: str = "table_1.9kg", hands: Sequence[str] = ("ba
     o = tf.object(obj)
     grasps = [tf.grasps(obj, h, n_hypotheses) for h in hands]
     hand_models = [tf.hand(h) for h in hands]
-    arms = [mk.load_arm(MOUNTS[h][0]) for h in hands]
-    mounts = []
-    for h in hands:
-        T = np.eye(4)
-        T[2, 3] = MOUNTS[h][1]
-        mounts.append(T)
     poses = []
     for k in range(int(n_poses)):
-        yaw = 2 * np.pi * k / n_poses
-        bases = base_poses(o, len(hands), base_distance=base_distance, yaw=yaw)
-        reach = [grasp_reachability(g, a, T, T_ee_palm=m)[0] for g, a, T, m in zip(grasps, arms, bases, mounts)]
-        counts = [int(r.sum()) for r in reach]
-        entry = {"yaw_deg": float(np.degrees(yaw)), "reachable": counts, "kept": min(counts) >= min_reachable,
-                 "top": {}}
+        yaw_deg = 360.0 * k / n_poses
+        filtered, counts = reachable_sets(o, hands, grasps, yaw_deg=yaw_deg, base_distance=base_distance)
+        entry = {"yaw_deg": yaw_deg, "reachable": counts, "kept": min(counts) >= min_reachable, "top": {}}
         if entry["kept"]:
-            filtered = [dataclasses.replace(g, ok=jnp.asarray(np.asarray(g.ok, bool) & r)) for g, r in zip(grasps, reach)]
             tables = quality_tables(filtered, "epsilon", hands=hand_models, obj=o)
             true = np.asarray(tables.true)
             for a in approaches:

@@ -69,7 +69,8 @@ def _spearman(a, b) -> Optional[float]:
 
 def lift_experiment(obj: str = "table_1.9kg", hands: Sequence[str] = ("barrett", "jaco"), n_hypotheses: int = 30, *,
                     approaches: Sequence[str] = LIFT_APPROACHES, top: int = 3, ps: float = 0.5, config=None,
-                    tables_fn=None, out=None) -> dict:
+                    reachable: bool = False, yaw_deg=None, base_distance: float = 0.65, tables_fn=None,
+                    out=None) -> dict:
     """Ch. 6.2.5 (Tables 6.2-6.3) in simulation: M1-M5 of each approach's top cooperative grasps, beside ε.
 
     Args:
@@ -80,6 +81,11 @@ def lift_experiment(obj: str = "table_1.9kg", hands: Sequence[str] = ("barrett",
         top: grasps per approach (3 in the dissertation).
         ps: probability of success of DE (4.10).
         config: :class:`mrjax.sim.LiftConfig`.
+        reachable: keep only the grasps the robots' arms reach (:mod:`mrjax.coordination._constraints`'
+            set-up: each hand on its arm, bases ``base_distance`` from the object, opposite each other), as the
+            dissertation executed its grasps "for a single pose with good reachability"; the object pose is
+            ``yaw_deg`` or, when None, the one of 8 (45 degrees apart) where the fewest reachable grasps of any
+            robot is largest.
         tables_fn: a :class:`mrjax.coordination._pipeline.PipelineTables` (default: MuJoCo C closing).
         out: folder for ``lift_experiment/results.json`` and ``table.md`` (written atomically), or None.
 
@@ -97,10 +103,21 @@ def lift_experiment(obj: str = "table_1.9kg", hands: Sequence[str] = ("barrett",
     if not isinstance(tf, PipelineTables):
         raise InputError("tables_fn: expected a PipelineTables (the lift needs the closed grasps)")
     hands = list(hands)
-    tables = tf(obj, hands, n_hypotheses)
     grasps = [tf.grasps(obj, h, n_hypotheses) for h in hands]
     hand_models = [tf.hand(h) for h in hands]
     o = tf.object(obj)
+    pose = None
+    if reachable:
+        from mrjax.coordination._constraints import reachable_sets
+        from mrjax.coordination._tables import quality_tables
+
+        yaws = [float(yaw_deg)] if yaw_deg is not None else [45.0 * k for k in range(8)]
+        options = [(y, reachable_sets(o, hands, grasps, yaw_deg=y, base_distance=base_distance)) for y in yaws]
+        y, (grasps, counts) = max(options, key=lambda t: min(t[1][1]))
+        pose = {"yaw_deg": y, "reachable": counts, "base_distance": float(base_distance)}
+        tables = quality_tables(grasps, "epsilon", hands=hand_models, obj=o)
+    else:
+        tables = tf(obj, hands, n_hypotheses)
     true = np.asarray(tables.true)
     rows, done = [], {}
     for a in approaches:
@@ -113,7 +130,9 @@ def lift_experiment(obj: str = "table_1.9kg", hands: Sequence[str] = ("barrett",
     eps = [r["epsilon"] for r in rows]
     spear = {"epsilon_vs_M1": _spearman(eps, [r["M1"] for r in rows]),
              "epsilon_vs_M4": _spearman(eps, [r["M4"] for r in rows])}
-    lines = [f"Cooperative lifts ({_model_name(obj)}, {' + '.join(hands)}, {n_hypotheses} hypotheses each; "
+    where = "" if pose is None else (f"; object pose {pose['yaw_deg']:.0f}°, grasps reachable by the arms: "
+                                     f"{pose['reachable']}")
+    lines = [f"Cooperative lifts ({_model_name(obj)}, {' + '.join(hands)}, {n_hypotheses} hypotheses each{where}; "
              f"MuJoCo physics, Ch. 6.2.3 metrics)", "",
              "| grasp | ε | M1 (deg) | M2 (deg) | M3 (deg) | M4 (0-1) | M5 (cm) | lifted |",
              "|---|---|---|---|---|---|---|---|"]
@@ -125,7 +144,8 @@ def lift_experiment(obj: str = "table_1.9kg", hands: Sequence[str] = ("barrett",
               f"(negative: higher ε, less tilt), ε vs M4 {fmt(spear['epsilon_vs_M4'])}."]
     md = "\n".join(lines) + "\n"
     result = {"object": _model_name(obj), "hands": hands, "n_hypotheses": int(n_hypotheses), "ps": float(ps),
-              "source": "pipeline", "config": dataclasses.asdict(cfg), "rows": rows, "spearman": spear,
+              "source": "pipeline", "config": dataclasses.asdict(cfg), "reachability": pose, "rows": rows,
+              "spearman": spear,
               "markdown": md, "files": []}
     return save_result(result, out, "lift_experiment")
 
