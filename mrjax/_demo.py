@@ -100,8 +100,9 @@ def run_demo(*, object_name="table_1.9kg", hands=("barrett", "jaco"), n=40, ps=0
     if lift:
         t0 = time.perf_counter()
         done = {}
-        rows = ["| approach | choice | M1 (deg) | M2 (deg) | M3 (deg) | M4 (0-1) | M5 (cm) | lifted |",
-                "|---|---|---|---|---|---|---|---|"]
+        from mrjax.sim._lift import MARKDOWN_HEADER, markdown_cells
+
+        rows = [f"| approach | choice | {MARKDOWN_HEADER} |", "|---|---|---|---|---|---|---|---|"]
         for name in ("CZ", "DE"):
             r = res_plans[name]
             if not r["ok"]:
@@ -110,9 +111,7 @@ def run_demo(*, object_name="table_1.9kg", hands=("barrett", "jaco"), n=40, ps=0
             if key not in done:
                 done[key] = sim.lift_test(hand_models, obj, grasp_sets, key).as_dict()
             lifts[name] = done[key]
-            m = done[key]
-            rows.append(f"| {name} | {list(key)} | {m['M1']:.2f} | {m['M2']:.2f} | {m['M3']:.2f} | {m['M4']:.2f} | "
-                        f"{m['M5']:.2f} | {'yes' if m['lifted'] else 'no'} |")
+            rows.append(f"| {name} | {list(key)} | {markdown_cells(done[key])} |")
         timings["lift_tests_s"] = time.perf_counter() - t0
         lift_md = "\n".join(rows)
         say(f"lift tests in MuJoCo (Ch. 6.2.3: tilt M1-M3, disturbances M4, deviation M5), "

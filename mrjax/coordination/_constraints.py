@@ -22,7 +22,6 @@ collision-free paths with an RRT; mrjax does not plan arm paths).
 
 from __future__ import annotations
 
-import dataclasses
 from typing import Sequence
 
 import numpy as np
@@ -74,15 +73,12 @@ def reachable_sets(obj, hands: Sequence[str], grasps: Sequence, *, yaw_deg: floa
                    base_distance: float = 0.65) -> tuple[list, list[int]]:
     """The grasp sets with ``ok`` False where the robot's arm cannot reach the grasp, for the object turned by
     ``yaw_deg``, and the reachable count per robot (the set-up of :func:`constraints_experiment`)."""
-    import jax.numpy as jnp
-
-    from mrjax.coordination._reach import grasp_reachability
+    from mrjax.coordination._reach import reachable_grasps
 
     arms, mounts = _mounts(hands)
     bases = base_poses(obj, len(hands), base_distance=base_distance, yaw=np.radians(yaw_deg))
-    reach = [grasp_reachability(g, a, T, T_ee_palm=m)[0] for g, a, T, m in zip(grasps, arms, bases, mounts)]
-    sets = [dataclasses.replace(g, ok=jnp.asarray(np.asarray(g.ok, bool) & r)) for g, r in zip(grasps, reach)]
-    return sets, [int(r.sum()) for r in reach]
+    out = [reachable_grasps(g, a, T, T_ee_palm=m) for g, a, T, m in zip(grasps, arms, bases, mounts)]
+    return [s for s, _ in out], [int(r.sum()) for _, r in out]
 
 
 def constraints_experiment(obj: str = "table_1.9kg", hands: Sequence[str] = ("barrett", "jaco"),

@@ -95,6 +95,7 @@ def lift_experiment(obj: str = "table_1.9kg", hands: Sequence[str] = ("barrett",
     """
     from mrjax.coordination._pipeline import PipelineTables, _model_name
     from mrjax.sim import LiftConfig, lift_test
+    from mrjax.sim._lift import MARKDOWN_HEADER, markdown_cells
 
     if not isinstance(top, (int, np.integer)) or isinstance(top, bool) or top < 1:
         raise InputError(f"top: expected an int >= 1, got {top!r}")
@@ -134,11 +135,10 @@ def lift_experiment(obj: str = "table_1.9kg", hands: Sequence[str] = ("barrett",
                                      f"{pose['reachable']}")
     lines = [f"Cooperative lifts ({_model_name(obj)}, {' + '.join(hands)}, {n_hypotheses} hypotheses each{where}; "
              f"MuJoCo physics, Ch. 6.2.3 metrics)", "",
-             "| grasp | ε | M1 (deg) | M2 (deg) | M3 (deg) | M4 (0-1) | M5 (cm) | lifted |",
+             f"| grasp | ε | {MARKDOWN_HEADER} |",
              "|---|---|---|---|---|---|---|---|"]
     for r in rows:
-        lines.append(f"| {r['approach']}-{r['rank']} | {r['epsilon']:.4f} | {r['M1']:.2f} | {r['M2']:.2f} | "
-                     f"{r['M3']:.2f} | {r['M4']:.2f} | {r['M5']:.2f} | {'yes' if r['lifted'] else 'no'} |")
+        lines.append(f"| {r['approach']}-{r['rank']} | {r['epsilon']:.4f} | {markdown_cells(r)} |")
     fmt = lambda v: "n/a" if v is None else f"{v:+.2f}"  # noqa: E731
     lines += ["", f"Spearman rank correlation over these grasps: ε vs M1 {fmt(spear['epsilon_vs_M1'])} "
               f"(negative: higher ε, less tilt), ε vs M4 {fmt(spear['epsilon_vs_M4'])}."]

@@ -52,7 +52,7 @@ import numpy as np
 import scipy.sparse as sp
 import trimesh
 
-from mrjax._errors import InputError
+from mrjax._errors import InputError, warn_user
 from mrjax.models._primitives import make_T, raster_pairs
 
 FOCAL_PX = 525.0
@@ -206,16 +206,11 @@ def remeshed_surface(obj, edge: float) -> trimesh.Trimesh:
         base = parts[0] if len(parts) == 1 else trimesh.boolean.union(parts, engine="manifold")
         longest = float(base.edges_unique_length.max())
         if longest > 2.0 * edge:
-            import warnings
-
-            warnings.warn(
+            warn_user(
                 f"the boolean union of the primitives' fine meshes has edges up to {longest:.3g} (> 2 x {edge:.3g}): "
                 "the boolean engine simplified it (manifold3d >= 4 merges coplanar triangles), so the scanned "
                 "surface is built from slivers and its normals are far noisier than the sensor model; "
-                "install manifold3d < 4 (pyproject.toml pins it)",
-                RuntimeWarning,
-                stacklevel=2,
-            )
+                "install manifold3d < 4 (pyproject.toml pins it)")
     v, f = trimesh.remesh.subdivide_to_size(base.vertices, base.faces, max_edge=edge)
     return trimesh.Trimesh(v, f, process=True)
 

@@ -199,6 +199,17 @@ class LiftResult:
                 "below_table": [bool(b) for b in self.below_table]}
 
 
+#: Markdown header cells of :func:`markdown_cells` (the units of Tables 6.2-6.3).
+MARKDOWN_HEADER = "M1 (deg) | M2 (deg) | M3 (deg) | M4 (0-1) | M5 (cm) | lifted"
+
+
+def markdown_cells(metrics: dict) -> str:
+    """The cells of :data:`MARKDOWN_HEADER` for one :meth:`LiftResult.as_dict`."""
+    m = metrics
+    return (f"{m['M1']:.2f} | {m['M2']:.2f} | {m['M3']:.2f} | {m['M4']:.2f} | {m['M5']:.2f} | "
+            f"{'yes' if m['lifted'] else 'no'}")
+
+
 def tilt_deg(R) -> float:
     """Inclinometer reading [deg] of an object with rotation ``R`` (3, 3) that stood upright (z up) at R = I:
     the angle between its up axis ``R e_z`` and the vertical.
@@ -273,6 +284,11 @@ def far_points(mesh, k: int, *, min_sep_deg: float = 60.0) -> np.ndarray:
     return v[chosen]
 
 
+def _closing_joints(hand) -> set[int]:
+    """Indices (into the hand's joint vector) of the joints that close the fingers: every proximal and distal."""
+    return {f.prox for f in hand.fingers} | {f.dist for f in hand.fingers}
+
+
 def _finger_reach(m, joint_id: int) -> float:
     """Distance [m] from a hinge joint to the farthest point of the geoms of its subtree (the fingertip), from
     the geoms' centres and bounding radii at the model's reference configuration."""
@@ -297,8 +313,9 @@ def _is_descendant(m, b: int, root: int) -> bool:
 
 def lift_scene_xml(hands: Sequence, obj, poses, joints, *, config: LiftConfig | None = None,
                    geometry: str = "auto") -> str:
-    """MJCF text of a lift test: a table, the object on a free joint (its mass and inertia), and each hand as a
-    mocap palm at its grasp pose with one position servo per joint (prefixes ``h0_``, ``h1_``, ...)."""
+    """MJCF text of a lift test: a table, the object on a free joint (its mass and inertia), and each hand's palm
+    as a free body at its grasp pose, welded to a mocap target, with one position servo per joint (prefixes
+    ``h0_``, ``h1_``, ...)."""
     import mujoco
 
     cfg = config or LiftConfig()
@@ -345,7 +362,7 @@ def lift_scene_xml(hands: Sequence, obj, poses, joints, *, config: LiftConfig | 
         ET.SubElement(equality, "weld", name=pre + "arm", body1=pre + "target", body2=palm.get("name"),
                       solref=solref)
         hm = hand.mj_model()
-        closing = {f.prox for f in hand.fingers} | {f.dist for f in hand.fingers}
+        closing = _closing_joints(hand)
         for j, name in enumerate(hand.joint_names):
             jid = mujoco.mj_name2id(hm, mujoco.mjtObj.mjOBJ_JOINT, name)
             if j in closing:
@@ -364,6 +381,14 @@ def lift_scene_xml(hands: Sequence, obj, poses, joints, *, config: LiftConfig | 
     root.append(equality)
     root.append(actuators)
     return ET.tostring(root, encoding="unicode")
+
+
+def _config(config) -> LiftConfig:
+    """``config`` (default :class:`LiftConfig`), checked at the public boundary."""
+    cfg = config or LiftConfig()
+    if not isinstance(cfg, LiftConfig):
+        raise InputError(f"config: expected a LiftConfig, got {type(cfg).__name__}")
+    return cfg
 
 
 def _check_grasps(hands, grasps, index, obj, config=None):
@@ -421,7 +446,7 @@ class _Run:
         self.mocap = []
         self.palms = []
         self.hand_geoms = []
-        self.targets = np.zeros(m.nu)
+        self.ctrl = np.zeros(m.nu)
         self.q_open = np.zeros(m.nu)
         self.closing = np.zeros(m.nu, dtype=bool)
         for r, (hand, q) in enumerate(zip(hands, joints)):
@@ -431,16 +456,15 @@ class _Run:
             self.mocap.append(int(m.body_mocapid[target]))
             self.palms.append(palm)
             self.hand_geoms.append({g for g in range(m.ngeom) if _is_descendant(m, int(m.geom_bodyid[g]), palm)})
-            closing = {f.prox for f in hand.fingers} | {f.dist for f in hand.fingers}
+            closing = _closing_joints(hand)
             for j, name in enumerate(hand.joint_names):
                 jid = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, pre + name)
                 a = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_ACTUATOR, pre + name + "_servo")
                 d.qpos[m.jnt_qposadr[jid]] = q[j]
                 hi = m.jnt_range[jid, 1]
-                self.targets[a] = min(q[j] + cfg.squeeze, hi) if j in closing else q[j]
+                self.ctrl[a] = min(q[j] + cfg.squeeze, hi) if j in closing else q[j]
                 self.q_open[a] = hand.q_open[j] if j in closing else q[j]
                 self.closing[a] = j in closing
-        self.ctrl = self.targets.copy()
         self.range0 = m.jnt_range.copy()
         self.mocap0 = d.mocap_pos.copy()
         mujoco.mj_forward(m, d)
@@ -554,9 +578,7 @@ def lift_test(hands: Sequence, obj, grasps: Sequence, index, *, config: LiftConf
         InputError: hands and grasps that do not match, an index out of range or of a failed closing,
             an object without mass properties, bad config.
     """
-    cfg = config or LiftConfig()
-    if not isinstance(cfg, LiftConfig):
-        raise InputError(f"config: expected a LiftConfig, got {type(cfg).__name__}")
+    cfg = _config(config)
     poses, joints = _check_grasps(hands, grasps, index, obj, cfg)
     return _lift_one(hands, obj, poses, joints, cfg, geometry)
 
@@ -593,6 +615,9 @@ def _lift_one(hands, obj, poses, joints, cfg: LiftConfig, geometry: str) -> Lift
     scores = np.zeros(cfg.n_pushes)
     slip = np.zeros((cfg.n_pushes, run.n), dtype=bool)
     for k in range(cfg.n_pushes):
+        if not holding():  # a dropped object is not pulled across the table: the trial failed
+            slip[k] = True
+            continue
         p = run.far[k]
         if cfg.push_direction == "radial":
             pos, R = run.obj_pose()
@@ -602,9 +627,6 @@ def _lift_one(hands, obj, poses, joints, cfg: LiftConfig, geometry: str) -> Lift
             direction = radial / nr if nr > 1e-9 else np.array([1.0, 0.0, 0.0])
         else:
             direction = np.array([0.0, 0.0, -1.0])
-        if not holding():  # a dropped object is not pulled across the table: the trial failed
-            slip[k] = True
-            continue
         pts = run.contact_points_in_palms()
         ref = [run.in_palm(r, pts[r]) if len(pts[r]) else None for r in range(run.n)]
         run.force = (p, cfg.push_force * direction)
@@ -619,7 +641,6 @@ def _lift_one(hands, obj, poses, joints, cfg: LiftConfig, geometry: str) -> Lift
             scores[k] = {0: 1.0, 1: 0.75}.get(int(slip[k].sum()), 0.5)
     m4 = float(scores.mean()) if lifted else 0.0
     # Step 7: lower, open, settle; M5 from the support points
-    pos0, R0 = np.zeros(3), np.eye(3)
     dz = float(run.mocap0[run.mocap[0], 2] - run.d.mocap_pos[run.mocap[0], 2])
     dropped = not holding()
     if dropped:  # a robot does not press a dropped object into the table: the hands open, then go down
@@ -630,7 +651,7 @@ def _lift_one(hands, obj, poses, joints, cfg: LiftConfig, geometry: str) -> Lift
     run.ctrl = run.q_open.copy()
     run.step(cfg.release_time)
     pos, R = run.obj_pose()
-    moved = (pos + run.support @ R.T) - (pos0 + run.support @ R0.T)
+    moved = (pos + run.support @ R.T) - run.support  # the object started at the identity pose
     m5 = float(np.mean(np.linalg.norm(moved, axis=1)) * 100.0)
     return LiftResult(m1=float(m1), m2=float(m2), m3=float(m3), m4=m4, m5=m5, lifted=lifted, push_scores=scores,
                       slip=slip, below_table=run.below_table, contacts_lifted=n_con, trace_t=np.array(run.t),
@@ -656,9 +677,7 @@ def lift_tests(hands: Sequence, obj, grasps: Sequence, combos, *, config: LiftCo
     if processes is not None and (not isinstance(processes, (int, np.integer)) or isinstance(processes, bool)
                                   or processes < 1):
         raise InputError(f"processes: expected None or an int >= 1, got {processes!r}")
-    cfg = config or LiftConfig()
-    if not isinstance(cfg, LiftConfig):
-        raise InputError(f"config: expected a LiftConfig, got {type(cfg).__name__}")
+    cfg = _config(config)
     cases = [_check_grasps(hands, grasps, row, obj, cfg) for row in c]
     n = min(len(cases), processes or os.cpu_count() or 1)
     if n <= 1:
