@@ -77,6 +77,23 @@ def test_triple_table_matches_qhull(robots):
         assert abs(float(tab.value[idx]) - ref) <= 1e-9, idx
 
 
+def test_empty_grasp_does_not_enter_the_combined_torque_scale(robots):
+    """A grasp with no contact adds no wrench and no contact distance to (3.20): the pair's value is the other
+    robot's own epsilon (qhull), and the cell is not valid (the empty grasp is not force closure)."""
+    css, _ = robots
+    c1 = _grasps(np.random.default_rng(3), 6, 6, 1.0)  # six contacts, mu 1: force closure alone
+    c2 = css[1]
+    mask = np.ones(np.asarray(c2.mask).shape, bool)
+    mask[2] = False  # robot 2's hypothesis 2 made contact nowhere
+    c2 = mq.ContactSet.create(np.asarray(c2.points), np.asarray(c2.normals), np.asarray(c2.mu), mask)
+    tab = mq.pair_table(mq.primitive_wrenches(c1), mq.primitive_wrenches(c2), chunk_size=CHUNK)
+    refs = [_qhull_eps(_combined([c1], (i,))) for i in range(6)]
+    assert sum(r > 0 for r in refs) >= 3  # the check is not all zeros
+    for i, ref in enumerate(refs):
+        assert abs(float(tab.value[i, 2]) - ref) <= 1e-9, i
+        assert not bool(tab.valid[i, 2])
+
+
 def test_fixed_torque_scale_and_own(robots):
     css, wss = robots
     tab = mq.pair_table(wss[0], wss[1], torque_scale=0.25, chunk_size=CHUNK)

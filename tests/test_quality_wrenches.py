@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from scipy.optimize import linprog
 import jax
 import jax.numpy as jnp
 
@@ -96,15 +97,62 @@ def test_torque_scale_rule_and_explicit():
 
 
 def test_soft_finger_torsion_wrenches():
-    cs = mq.ContactSet.create([[0.0, 0, 1]], [[0.0, 0, -1]], 0.5, mu_t=0.02)
+    cs = mq.ContactSet.create([[0.0, 0, 0]], [[0.0, 0, -1]], 0.5, mu_t=0.02)  # at the origin: c x v = 0
     ws = mq.primitive_wrenches(cs, n_edges=4, contact_model="soft", torque_scale=1.0)
-    assert ws.w.shape == (6, 6)
+    assert ws.w.shape == (8, 6)
     w = np.asarray(ws.w)
-    # last two: unit normal force with torsion +- mu_t about n (p x n = 0 here)
-    np.testing.assert_allclose(w[4], [0, 0, -1, 0, 0, -0.02], atol=1e-15)
-    np.testing.assert_allclose(w[5], [0, 0, -1, 0, 0, 0.02], atol=1e-15)
+    hard = np.asarray(mq.primitive_wrenches(cs, n_edges=4, torque_scale=1.0).w)
+    # every HF edge with the largest torsion of either sense about n (m_n = +-mu_t along n)
+    np.testing.assert_allclose(w[:4, :3], hard[:, :3], atol=1e-15)
+    np.testing.assert_allclose(w[4:, :3], hard[:, :3], atol=1e-15)
+    np.testing.assert_allclose(w[:4, 3:], np.tile([0, 0, -0.02], (4, 1)), atol=1e-15)
+    np.testing.assert_allclose(w[4:, 3:], np.tile([0, 0, 0.02], (4, 1)), atol=1e-15)
+    unit = np.asarray(mq.primitive_wrenches(cs, n_edges=4, contact_model="soft", torque_scale=1.0,
+                                            edge_norm="unit").w)
+    np.testing.assert_allclose(np.abs(unit[:, 5]) / -unit[:, 2], 0.02, rtol=1e-12)  # |m_n| = mu_t f_n on unit edges
     with pytest.raises(InputError, match="mu_t"):
         mq.primitive_wrenches(mq.ContactSet.create([[0.0, 0, 1]], [[0.0, 0, -1]], 0.5), contact_model="soft")
+
+
+def test_soft_finger_cone_is_table_3_1_set():
+    """The SF wrenches' cone is Table 3.1's set, friction and torsion limited independently (HiGHS membership):
+    a contact force at f_n = 1 with tangential part t and torsion m_n is in the cone iff t lies in the
+    linearised friction polygon (3.2) and |m_n| <= mu_t."""
+    mu, mu_t, m = 0.6, 0.015, 8
+    p = np.array([0.03, -0.02, 0.05])
+    n = np.array([0.2, -0.3, -1.0])
+    n /= np.linalg.norm(n)
+    cs = mq.ContactSet.create([p], [n], mu, mu_t=mu_t)
+    ws = np.asarray(mq.primitive_wrenches(cs, n_edges=m, contact_model="soft", torque_scale=1.0).w)
+    assert ws.shape == (2 * m, 6)
+    e1, e2 = (np.asarray(b)[0] for b in mq.tangent_basis(jnp.asarray(n[None])))
+    ang = 2 * np.pi * np.arange(m) / m
+    poly = mu * np.stack([np.cos(ang), np.sin(ang)], 1)  # the polygon's vertices in (e1, e2)
+
+    def in_polygon(t):  # inside conv(poly): on the inner side of every edge
+        a, b = poly, np.roll(poly, -1, axis=0)
+        cross = (b[:, 0] - a[:, 0]) * (t[1] - a[:, 1]) - (b[:, 1] - a[:, 1]) * (t[0] - a[:, 0])
+        return bool(np.all(cross >= -1e-12))
+
+    def in_cone(t, mn):
+        f = n + t[0] * e1 + t[1] * e2
+        target = np.concatenate([f, np.cross(p, f) + mn * n])
+        res = linprog(np.zeros(2 * m), A_eq=ws.T, b_eq=target, bounds=[(0, None)] * (2 * m), method="highs")
+        return res.status == 0
+
+    rng = np.random.default_rng(0)
+    verdicts = []
+    for _ in range(60):
+        t = rng.uniform(-1.2 * mu, 1.2 * mu, 2)
+        mn = rng.uniform(-1.5 * mu_t, 1.5 * mu_t)
+        expect = in_polygon(t) and abs(mn) <= mu_t
+        verdicts.append(expect)
+        assert in_cone(t, mn) == expect, (t, mn)
+    assert 10 <= sum(verdicts) <= 50  # both sides sampled
+    # the corners: full tangential friction along an edge together with the full torsion (outside the coupled
+    # hull of the HF edges and the two axis torsions)
+    assert in_cone(poly[3], mu_t) and in_cone(0.999 * poly[5], -mu_t)
+    assert not in_cone(poly[3], 1.02 * mu_t)
 
 
 def test_concat_wrenches_pairs_and_contact_index():

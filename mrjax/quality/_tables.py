@@ -79,8 +79,11 @@ def _combine(ws_list: Sequence[WrenchSet], idx: Sequence[jax.Array], mode, lam_f
     masks = [ws.mask[i] for ws, i in zip(ws_list, idx)]
     lams = [jnp.asarray(ws.torque_scale)[i] if jnp.ndim(ws.torque_scale) else jnp.asarray(ws.torque_scale)
             for ws, i in zip(ws_list, idx)]
-    lam_max = lams[0]
-    for l in lams[1:]:
+    # the combined scale (3.20) is the furthest contact of the robots that have one: an empty grasp's
+    # placeholder scale (1, see max_radius_torque_scale) does not enter it
+    present = [jnp.where(jnp.any(m), l, jnp.zeros_like(l)) for m, l in zip(masks, lams)]
+    lam_max = present[0]
+    for l in present[1:]:
         lam_max = jnp.maximum(lam_max, l)
     parts = []
     for w, l_own in zip(ws_g, lams):

@@ -3,7 +3,7 @@
 Geometry broadcasts over leading ``*batch`` axes (no vmap needed): a
 ``ContactSet`` of shape ``(..., C)`` gives a ``WrenchSet`` of shape ``(..., W)``
 with ``W = C * m`` where ``m`` is the number of primitive wrenches per contact
-(1 frictionless, ``n_edges`` hard finger, ``n_edges + 2`` soft finger).
+(1 frictionless, ``n_edges`` hard finger, ``2 * n_edges`` soft finger).
 Wrenches of contact ``j`` occupy rows ``j*m .. j*m+m-1``.
 """
 
@@ -112,11 +112,12 @@ def primitive_wrenches(
 
     * ``"frictionless"`` (PwoF): one wrench per contact, ``v = n``.
     * ``"hard"`` (HF): ``n_edges`` friction-cone edges (3.2).
-    * ``"soft"`` (SF): the HF edges plus two wrenches ``(n, (c x n +- mu_t n) / lambda)``:
-      unit normal force with the largest torsion ``|m_n| <= mu_t f_n``. This
-      linearises the SF set ``{f in FC, |m_n| <= mu_t f_n}`` (at ``f_n = 1``) by
-      the hull of the cone edges (zero torsion) and the two extreme torsions at
-      the cone axis -- an inner approximation, exact on the two axes.
+    * ``"soft"`` (SF): every HF edge twice, with the largest torsion of either
+      sense, ``(v_k, (c x v_k +- mu_t n) / lambda)``: ``2 n_edges`` wrenches whose
+      cone is exactly Table 3.1's SF set ``{sqrt(f_o^2 + f_t^2) <= mu f_n,
+      |m_n| <= mu_t f_n}`` with the friction circle linearised as in (3.2) (the
+      polygonal cone times the torsion interval; friction and torsion limits are
+      independent, as the table writes them).
 
     Args:
         contacts: ``ContactSet`` ``(..., C)`` in the object (COM) frame.
@@ -180,10 +181,10 @@ def primitive_wrenches(
         f = friction_cone_edges(nrm, mu, n_edges=n_edges, edge_norm=edge_norm)
         tor_extra = jnp.zeros(f.shape, dtype)
         if contact_model == "soft":
-            mt = contacts.mu_t[..., None, None]
-            tors = jnp.concatenate([nrm[..., None, :] * mt, -nrm[..., None, :] * mt], axis=-2)  # (..., C, 2, 3)
-            f = jnp.concatenate([f, jnp.concatenate([nrm[..., None, :], nrm[..., None, :]], axis=-2)], axis=-2)
-            tor_extra = jnp.concatenate([tor_extra, tors], axis=-2)
+            f_n = jnp.sum(f * nrm[..., None, :], axis=-1, keepdims=True)  # 1, or 1 / sqrt(1 + mu^2) for unit edges
+            tors = nrm[..., None, :] * contacts.mu_t[..., None, None] * f_n  # |m_n| = mu_t f_n, (..., C, m, 3)
+            f = jnp.concatenate([f, f], axis=-2)
+            tor_extra = jnp.concatenate([tors, -tors], axis=-2)
     m = f.shape[-2]
     p = jnp.broadcast_to(pts[..., None, :], f.shape)
     torque = (jnp.cross(p, f) + tor_extra) / lam[..., None, None, None]
