@@ -78,8 +78,12 @@ def ref_first_best(score, cands):
     return best
 
 
-def ref_plan(T, name, ps, err, w):
-    """Choice (N,) of one approach, or None when no feasible combination exists."""
+def ref_plan(T, name, ps, err, w, execution="physical"):
+    """Choice (N,) of one approach, or None when no feasible combination exists.
+
+    ``execution="own_model"``: (4.3)-(4.19) read literally — a robot excludes only what its own
+    model says it cannot execute next to its models of the earlier grasps (anything when that
+    leaves nothing); the choice is then executed whatever it is."""
     n = len(T["single"])
     feas = T["feasible"]
     if name == "CZ":
@@ -111,6 +115,9 @@ def ref_plan(T, name, ps, err, w):
                 cands = both if both else true_c
             else:
                 cands = true_c
+        if execution == "own_model":
+            own_c = [x for x in range(g) if ref_exists(T["own_feasible"][k][-1], zhat, x)]
+            cands = own_c if own_c else list(range(g))
         s = ref_score(kind, single, own, zhat, ps)
         a = ref_first_best(s, cands)
         if a is None:
@@ -202,24 +209,26 @@ def noise_errors(seed, n, sp, sr):
     )
 
 
-def kernel_plans(t, ps, err, w):
+def kernel_plans(t, ps, err, w, execution="physical"):
     import jax.numpy as jnp
 
-    c, q, pct, ok = _approaches._kernel_all(t, jnp.asarray(ps, t.true.dtype), jnp.asarray(err), w)
+    c, q, pct, ok = _approaches._kernel_all(t, jnp.asarray(ps, t.true.dtype), jnp.asarray(err), w,
+                                            execution=execution)
     return np.asarray(c), np.asarray(q), np.asarray(pct), np.asarray(ok)
 
 
-def check_against_reference(t, ps, err, w):
+def check_against_reference(t, ps, err, w, execution="physical"):
     T = to_numpy(t)
-    c, q, pct, ok = kernel_plans(t, ps, err, w)
+    c, q, pct, ok = kernel_plans(t, ps, err, w, execution)
     for i, name in enumerate(mco.APPROACHES):
-        ref = ref_plan(T, name, ps, err, w)
+        ref = ref_plan(T, name, ps, err, w, "physical" if name == "CZ" else execution)
         if ref is None:
             assert not ok[i] and np.all(c[i] == -1), name
             continue
-        assert ok[i], name
         assert c[i].tolist() == ref, (name, c[i].tolist(), ref)
-        assert q[i] == pytest.approx(T["true"][tuple(ref)], abs=1e-12)
+        executable = bool(T["feasible"][tuple(ref)])
+        assert ok[i] == executable, name  # "physical" never chooses an unexecutable combination
+        assert q[i] == pytest.approx(T["true"][tuple(ref)] if executable else 0.0, abs=1e-12)
     return c, q, ok
 
 
@@ -245,6 +254,36 @@ def test_three_robots_match_reference(seed, ps, noisy):
     t = random_tables(seed, S3, p_coll=0.25)
     err = noise_errors(seed, 3, 0.05 if noisy else 0.0, 0.3 if noisy else 0.0)
     check_against_reference(t, ps, err, 0.05)
+
+
+@settings(max_examples=10, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(seed=st.integers(0, 2**31 - 1), ps=st.sampled_from([0.0, 0.5, 1.0]), noisy=st.booleans(),
+       n=st.sampled_from([2, 3]))
+def test_own_model_execution_matches_reference(seed, ps, noisy, n):
+    """execution="own_model": the literal (4.3)-(4.19), unexecutable choices executed and scored 0."""
+    t = random_tables(seed, S2 if n == 2 else S3, p_coll=0.3)
+    err = noise_errors(seed, n, 0.05 if noisy else 0.0, 0.3 if noisy else 0.0)
+    check_against_reference(t, ps, err, 0.05, execution="own_model")
+
+
+def test_own_model_execution_hand_built():
+    """Robot 1's best single grasp collides with every grasp of robot 2, which robot 1 cannot know: under the
+    physical rule it takes its second best, under the own model it takes its best and the pair fails."""
+    single1, single2 = np.array([0.9, 0.5, 0.1]), np.array([0.6, 0.4, 0.3])
+    pair1 = np.array([[0.0, 0.5, 0.4], [0.5, 0.0, 0.3], [0.4, 0.3, 0.0]])
+    true = np.array([[0.7, 0.6, 0.5], [0.4, 0.8, 0.2], [0.3, 0.2, 0.1]])
+    coll = np.zeros((3, 3), bool)
+    coll[0, :] = True
+    poses = [random_poses(np.random.default_rng(1), 3), random_poses(np.random.default_rng(2), 3)]
+    t = mco.tables_from_arrays([single1, single2], [[pair1], [pair1]], true, collision={(0, 1): coll}, poses=poses)
+    phys = mco.plan_all(t).as_dict()
+    lit = mco.plan_all(t, execution="own_model").as_dict()
+    assert phys["DIB"]["choice"] == [1, 0] and phys["DIB"]["ok"]  # 0 is not executable next to anything
+    assert lit["DIB"]["choice"][0] == 0 and not lit["DIB"]["ok"] and lit["DIB"]["quality"] == 0.0
+    assert lit["CZ"] == phys["CZ"] and phys["CZ"]["choice"] == [1, 1]
+    assert mco.plan("DIB", t, execution="own_model").tolist()[0] == 0
+    with pytest.raises(InputError, match="execution"):
+        mco.plan_all(t, execution="literal")
 
 
 @SETTINGS

@@ -144,6 +144,17 @@ def test_experiments_small(tmp_path):
     with pytest.raises(InputError, match="experiment"):
         run_experiment(6)
 
+    # the literal execution rule: same tables, CZ unchanged, a decentralized choice that cannot be executed
+    # scores 0 instead of being avoided (never better than CZ; recorded in the results and the table)
+    r5o = run_experiment(5, out=tmp_path / "own", n_hypotheses=n, objects_=("household1", "household5"),
+                         execution="own_model")
+    assert r5o["execution"] == "own_model" and r5["execution"] == "physical"
+    assert "own model only" in (tmp_path / "own" / "experiment_5" / "table.md").read_text()
+    for ca, co in zip(r5["identical"] + r5["heterogeneous"], r5o["identical"] + r5o["heterogeneous"]):
+        assert co["approaches"]["CZ"] == ca["approaches"]["CZ"]
+        for name, v in co["approaches"].items():
+            assert v["percent"] <= 100.0 + 1e-9 and (v["ok"] or v["quality"] == 0.0), (co["case"], name)
+
 
 def test_cli_experiment_and_sweep(tmp_path, capsys):
     from mrjax.cli import main

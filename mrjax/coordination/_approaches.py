@@ -11,6 +11,11 @@ for which some completion (a_1..a_{k-1}, x, x_{k+1}..x_N) is ``feasible`` (valid
 and free of hand–hand collisions). So no approach ever returns a colliding or invalid
 combination; by induction a feasible combination is found whenever one exists, and
 ``ok`` is False (choices -1) only when the table has none. Ties: lowest index.
+This rule is mrjax's (the robot's motion planner sees the hands already in place); the
+dissertation's (4.3)-(4.19) maximise over the robot's own model alone. ``execution=
+"own_model"`` runs them that way: each decentralized robot excludes only what its own
+model ``own_feasible`` says it cannot execute next to its models ẑ of the earlier grasps,
+and a combination that then collides or is invalid is executed and scores 0 (``ok`` False).
 
 Scores of robot k (0-based position k; ẑ_1..ẑ_{k-1} ∈ G_k are its models of the earlier
 grasps, all own-embodiment tables are robot k's):
@@ -50,6 +55,7 @@ Batch convention: the kernel is written for one problem; ``plan_batch`` lifts it
 from __future__ import annotations
 
 import dataclasses
+import functools
 from typing import Optional
 
 import jax
@@ -82,7 +88,7 @@ class Plans:
         choice: ``(..., A, N)`` int32 chosen hypothesis index per approach and robot (-1: none).
         quality: ``(..., A)`` achieved TRUE cooperative quality Q_R1..RN(choice) (0 if none).
         percent: ``(..., A)`` 100 · quality / CZ optimum (0 when the optimum is <= 0).
-        ok: ``(..., A)`` bool, a feasible combination was chosen.
+        ok: ``(..., A)`` bool, a feasible combination was chosen (executable: valid and free of collisions).
         names: approach names, in order.
     """
 
@@ -168,12 +174,21 @@ def _scores(kind: str, single, own, prefix, ps, own_sorted=()):
 
 
 @full_precision
-def _plan_one(tables: CoordinationTables, ps, obs_error, rot_weight, approaches: tuple):
-    """All requested approaches on one problem (unbatched). Returns Plans fields."""
+def _plan_one(tables: CoordinationTables, ps, obs_error, rot_weight, approaches: tuple,
+              execution: str = "physical"):
+    """All requested approaches on one problem (unbatched). Returns Plans fields.
+
+    ``execution`` (static): ``"physical"``, the execution rule of the module docstring; ``"own_model"``,
+    each robot of a decentralized approach restricts its choice only by its *own* model of executability
+    (``own_feasible`` next to its models ẑ of the earlier grasps; any hypothesis when that model leaves none),
+    as (4.3)-(4.19) read literally: the combination executed may then collide or be invalid, and it scores 0
+    with ``ok`` False (its choice is kept). CZ, the central planner, is the same under both.
+    """
     TRACE_COUNT["plan"] += 1
     n = tables.n_robots
     dtype = tables.true.dtype
     feas = tables.feasible
+    literal = execution == "own_model"
 
     # Leader scores of every robot on its own tables (reused by D and SD protocols).
     leader = {}
@@ -207,21 +222,26 @@ def _plan_one(tables: CoordinationTables, ps, obs_error, rot_weight, approaches:
         strict = name.startswith("SD")
         actual, ok = [], jnp.array(True)
         for k in range(n):
+            own_full = tables.own_feasible[k][n - 2]
             if not strict:
                 # (4.6): each earlier grasp observed with noise, modelled by the nearest own hypothesis.
                 zhat = []
                 for j in range(k):
                     pose_j = tables.poses[j][jnp.maximum(actual[j], 0)]
                     zhat.append(nearest_hypothesis(tables.poses[k], observe_pose(pose_j, obs_error[k, j]), rot_weight))
-                mask = _completion_mask(feas, actual)
             else:
                 # Self-simulation in the own world: predecessors follow the same rule on own tables.
-                own_full = tables.own_feasible[k][n - 2]
                 zhat = []
                 for j in range(k):
                     s = robot_scores(kind, k, zhat)
                     zj, _ = _masked_argmax(s, _completion_mask(own_full, zhat))
                     zhat.append(zj)
+            if literal:  # the robot's own model of what it can execute next to ẑ, nothing else
+                own_ok = _completion_mask(own_full, zhat)
+                mask = jnp.where(jnp.any(own_ok), own_ok, jnp.ones_like(own_ok))
+            elif not strict:
+                mask = _completion_mask(feas, actual)
+            else:
                 true_ok = _completion_mask(feas, actual)
                 if k > 0:
                     own_ok = _completion_mask(own_full, zhat)
@@ -234,7 +254,12 @@ def _plan_one(tables: CoordinationTables, ps, obs_error, rot_weight, approaches:
             actual.append(a)
             ok = ok & any_
         idx = jnp.stack(actual)
-        results.append((jnp.where(ok, idx, -1), ok))
+        if literal:  # executed as chosen: a colliding or invalid combination is a failed grasp
+            chosen = ok
+            ok = ok & feas[tuple(jnp.maximum(i, 0) for i in actual)]
+            results.append((jnp.where(chosen, idx, -1), ok))
+        else:
+            results.append((jnp.where(ok, idx, -1), ok))
 
     choice = jnp.stack([r[0] for r in results])
     ok = jnp.stack([r[1] for r in results])
@@ -273,12 +298,21 @@ def _check_ps(ps) -> None:
         raise InputError(f"ps: expected a probability of success in [0, 1], got {ps}")
 
 
-@jax.jit
-def _kernel_all(tables, ps, obs_error, rot_weight):
-    return _plan_one(tables, ps, obs_error, rot_weight, APPROACHES)
+EXECUTIONS = ("physical", "own_model")
 
 
-_kernel_some = jax.jit(_plan_one, static_argnames=("approaches",))
+@functools.partial(jax.jit, static_argnames=("execution",))
+def _kernel_all(tables, ps, obs_error, rot_weight, execution="physical"):
+    return _plan_one(tables, ps, obs_error, rot_weight, APPROACHES, execution)
+
+
+_kernel_some = jax.jit(_plan_one, static_argnames=("approaches", "execution"))
+
+
+def _check_execution(execution) -> str:
+    if execution not in EXECUTIONS:
+        raise InputError(f"execution: expected one of {EXECUTIONS}, got {execution!r}")
+    return execution
 
 
 def _errors(tables, noise, key):
@@ -294,7 +328,7 @@ def _errors(tables, noise, key):
 
 
 def plan(approach: str, tables: CoordinationTables, *, ps: float = 0.5, noise: Optional[ObservationNoise] = None,
-         key=None):
+         key=None, execution: str = "physical"):
     """Hypothesis index chosen for every robot by one approach (Ch. 4.3).
 
     Args:
@@ -303,9 +337,14 @@ def plan(approach: str, tables: CoordinationTables, *, ps: float = 0.5, noise: O
         ps: probability of success PS of (4.10) (DE, SDE); 0.5 as in the dissertation.
         noise: observation model of the sequential protocol (default: exact).
         key: PRNG key for the observation noise (needed when it is non-zero).
+        execution: ``"physical"`` (default): a robot chooses only among hypotheses that can physically be
+            executed next to the grasps already executed, so no approach returns a colliding or invalid
+            combination; ``"own_model"``: decentralized robots know only their own model of executability, as
+            (4.3)-(4.19) read literally, and the combination they execute may collide or be invalid.
 
     Returns:
-        ``(N,)`` int32 chosen hypothesis per robot, -1 if no feasible combination exists.
+        ``(N,)`` int32 chosen hypothesis per robot, -1 if no feasible combination exists (``"physical"``) or
+        no choice was made.
 
     >>> import numpy as np
     >>> from mrjax.coordination import tables_from_arrays
@@ -319,16 +358,17 @@ def plan(approach: str, tables: CoordinationTables, *, ps: float = 0.5, noise: O
     names = _check_approaches(approach)
     if len(names) != 1:
         raise InputError(f"approach: expected one approach name, got {approach!r}")
+    execution = _check_execution(execution)
     err, noise = _errors(tables, noise, key)
     dtype = tables.true.dtype
     choice, *_ = _kernel_some(
-        tables, jnp.asarray(ps, dtype), err, noise.rot_weight, approaches=names
+        tables, jnp.asarray(ps, dtype), err, noise.rot_weight, approaches=names, execution=execution
     )
     return choice[0]
 
 
 def plan_all(tables: CoordinationTables, *, ps: float = 0.5, noise: Optional[ObservationNoise] = None,
-             key=None) -> Plans:
+             key=None, execution: str = "physical") -> Plans:
     """All nine approaches on one table in one jitted kernel, with achieved true quality.
 
     Args:
@@ -336,6 +376,8 @@ def plan_all(tables: CoordinationTables, *, ps: float = 0.5, noise: Optional[Obs
         ps: probability of success PS of (4.10).
         noise: observation model (default exact observation).
         key: PRNG key for the observation noise.
+        execution: ``"physical"`` or ``"own_model"`` (see :func:`plan`); under ``"own_model"`` a
+            colliding or invalid choice has quality 0 and ``ok`` False.
 
     Returns:
         :class:`Plans` with ``choice (9, N)``, ``quality (9,)`` (true Q_R1..RN of the
@@ -350,20 +392,21 @@ def plan_all(tables: CoordinationTables, *, ps: float = 0.5, noise: Optional[Obs
     """
     tables = _check_tables(tables)
     _check_ps(ps)
+    execution = _check_execution(execution)
     err, noise = _errors(tables, noise, key)
     dtype = tables.true.dtype
-    choice, q, pct, ok = _kernel_all(tables, jnp.asarray(ps, dtype), err, noise.rot_weight)
+    choice, q, pct, ok = _kernel_all(tables, jnp.asarray(ps, dtype), err, noise.rot_weight, execution=execution)
     return Plans(choice=choice, quality=q, percent=pct, ok=ok)
 
 
-@jax.jit
-def plan_batch_kernel(tables, ps, obs_error, rot_weight):
+@functools.partial(jax.jit, static_argnames=("execution",))
+def plan_batch_kernel(tables, ps, obs_error, rot_weight, execution="physical"):
     """jit(vmap) of the nine-approach kernel over a leading batch axis."""
-    one = lambda t, p, e, w: _plan_one(t, p, e, w, APPROACHES)  # noqa: E731
+    one = lambda t, p, e, w: _plan_one(t, p, e, w, APPROACHES, execution)  # noqa: E731
     return jax.vmap(one)(tables, ps, obs_error, rot_weight)
 
 
-def plan_batch(tables: CoordinationTables, ps, obs_error, rot_weight) -> Plans:
+def plan_batch(tables: CoordinationTables, ps, obs_error, rot_weight, *, execution: str = "physical") -> Plans:
     """All nine approaches on a batch (vmap over the leading axis of every argument).
 
     Args:
@@ -371,11 +414,13 @@ def plan_batch(tables: CoordinationTables, ps, obs_error, rot_weight) -> Plans:
         ps: ``(B,)`` probabilities of success.
         obs_error: ``(B, N, N, 6)`` observation errors (see ``sample_observation_noise``).
         rot_weight: ``(B,)`` orientation weight of the pose distance [m/rad].
+        execution: ``"physical"`` or ``"own_model"`` (see :func:`plan`).
 
     Returns:
         :class:`Plans` with leading axis B.
     """
     tables = _check_tables(tables)
     _check_ps(ps)
-    choice, q, pct, ok = plan_batch_kernel(tables, ps, obs_error, rot_weight)
+    execution = _check_execution(execution)
+    choice, q, pct, ok = plan_batch_kernel(tables, ps, obs_error, rot_weight, execution=execution)
     return Plans(choice=choice, quality=q, percent=pct, ok=ok)

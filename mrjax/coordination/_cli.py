@@ -22,7 +22,7 @@ def _experiment(args) -> int:
     from mrjax.coordination._experiments import run_experiment
     from mrjax.coordination._observe import ObservationNoise
 
-    kwargs = {"out": args.out, "ps": args.ps}
+    kwargs = {"out": args.out, "ps": args.ps, "execution": args.execution}
     if not args.synthetic:
         from mrjax.coordination._pipeline import PipelineTables
 
@@ -109,6 +109,10 @@ def register(subparsers) -> None:
     p.add_argument("--sigma-pos", type=float, default=0.0, help="observation position noise [m]")
     p.add_argument("--sigma-rot", type=float, default=0.0, help="observation rotation noise [rad]")
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--execution", default="physical", choices=("physical", "own_model"),
+                   help="physical (default): robots choose only among grasps they can physically execute next to "
+                        "those in place; own_model: each robot's own model only, as (4.3)-(4.19) read literally "
+                        "(a colliding or invalid choice is executed and scores 0)")
     p.set_defaults(func=_experiment)
 
     lp = subparsers.add_parser("lift", help="Ch. 6.2.5 in simulation: top grasps per approach lifted, M1-M5 vs ε")

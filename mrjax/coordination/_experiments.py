@@ -107,10 +107,18 @@ def _default_tables_fn():
     return synthetic_tables
 
 
-def _run_case(t: CoordinationTables, ps, noise, key) -> dict:
-    p = plan_all(t, ps=ps, noise=noise, key=key)
+def _run_case(t: CoordinationTables, ps, noise, key, execution="physical") -> dict:
+    p = plan_all(t, ps=ps, noise=noise, key=key, execution=execution)
     return {"names": list(t.names), "sizes": list(t.sizes), "metric": t.metric, "source": t.source,
             "approaches": p.as_dict()}
+
+
+def _execution_note(execution: str) -> str:
+    """Markdown note of the execution rule (nothing for the default)."""
+    if execution == "physical":
+        return ""
+    return (", execution rule: each robot's own model only (as (4.3)-(4.19) read literally; a colliding or invalid "
+            "choice is executed and scores 0)")
 
 
 def _combo(hands) -> str:
@@ -156,7 +164,7 @@ def _marks(case) -> dict:
 
 
 def experiment_1(*, out=None, tables_fn: Optional[Callable] = None, n_hypotheses=None, ps=0.5,
-                 noise: Optional[ObservationNoise] = None, key=None) -> dict:
+                 noise: Optional[ObservationNoise] = None, key=None, execution: str = "physical") -> dict:
     """Exp. 1 (Table 5.1): CZ vs DI, DA, DE; two Barrett hands, ε, box/aeroplane/cylinder/sphere.
 
     Box with 44 hypotheses, the others 30 (Fig. 5.6 grid sizes) unless ``n_hypotheses``.
@@ -166,23 +174,23 @@ def experiment_1(*, out=None, tables_fn: Optional[Callable] = None, n_hypotheses
     for obj in ("box", "aeroplane", "cylinder", "sphere"):
         n = n_hypotheses or (44 if obj == "box" else 30)
         t = tables_fn(obj, ["barrett", "barrett"], n, metric="epsilon")
-        r = _run_case(t, ps, noise, key)
+        r = _run_case(t, ps, noise, key, execution)
         r["case"] = obj
         rows.append(r)
         md = _maps_dir(out, 1)
         if md is not None:
             maps.append(str(quality_map(t, md / f"{obj}.png", title=f"Exp. 1 {obj} BB, ε", marks=_marks(r))))
     cols = ("CZ", "DI", "DA", "DE")
-    res = {"experiment": 1, "table": "5.1", "source": _sources(rows), "ps": ps, "cases": rows,
+    res = {"experiment": 1, "table": "5.1", "source": _sources(rows), "ps": ps, "execution": execution, "cases": rows,
            "average_percent": _averages(rows, APPROACHES), "maps": maps}
     md = (f"# Experiment 1 — centralized vs decentralized (Table 5.1)\n\nSource: **{res['source']}** tables, "
-          f"two Barrett hands, metric ε, PS = {ps}.\n\n% of the CZ optimum:\n\n" + _md_table(rows, cols)
+          f"two Barrett hands, metric ε, PS = {ps}{_execution_note(execution)}.\n\n% of the CZ optimum:\n\n" + _md_table(rows, cols)
           + "\n\nAchieved ε:\n\n" + _md_table(rows, cols, key="quality", fmt="{:.4f}") + "\n")
     return _write(out, 1, res, md)
 
 
 def experiment_2(*, out=None, tables_fn: Optional[Callable] = None, n_hypotheses=30, ps=0.5,
-                 noise: Optional[ObservationNoise] = None, key=None, task_names=None) -> dict:
+                 noise: Optional[ObservationNoise] = None, key=None, execution: str = "physical", task_names=None) -> dict:
     """Exp. 2 (Tables 5.2–5.4): task-specific (Q-metric) vs non-task-specific (ε) planning.
 
     Two Barrett hands on the box and the aeroplane, tasks T1–T6. Table 5.2: increase of
@@ -195,7 +203,7 @@ def experiment_2(*, out=None, tables_fn: Optional[Callable] = None, n_hypotheses
     ts_opt, nts_ts = [], []
     for obj in ("box", "aeroplane"):
         te = tables_fn(obj, ["barrett", "barrett"], n_hypotheses, metric="epsilon")
-        pe = plan_all(te, ps=ps, noise=noise, key=key).as_dict()
+        pe = plan_all(te, ps=ps, noise=noise, key=key, execution=execution).as_dict()
         cz_eps = pe["CZ"]["choice"]
         for task in task_names:
             tq = tables_fn(obj, ["barrett", "barrett"], n_hypotheses, metric="q", task=task)
@@ -223,11 +231,11 @@ def experiment_2(*, out=None, tables_fn: Optional[Callable] = None, n_hypotheses
         "CZ_vs_DE": sign_test(qual("CZ"), qual("DE")),
     }
     finite = [r["increase_percent"] for r in inc_rows if np.isfinite(r["increase_percent"])]
-    res = {"experiment": 2, "tables": ["5.2", "5.3", "5.4"], "source": _sources(dec_rows), "ps": ps,
+    res = {"experiment": 2, "tables": ["5.2", "5.3", "5.4"], "source": _sources(dec_rows), "ps": ps, "execution": execution,
            "increase": inc_rows, "average_increase_percent": float(np.mean(finite)) if finite else None,
            "cases": dec_rows, "average_percent": _averages(dec_rows, APPROACHES), "sign_tests": tests, "maps": maps}
     lines = [f"# Experiment 2 — task-specific vs non-task-specific (Tables 5.2–5.4)\n",
-             f"Source: **{res['source']}** tables, two Barrett hands, PS = {ps}.\n",
+             f"Source: **{res['source']}** tables, two Barrett hands, PS = {ps}{_execution_note(execution)}.\n",
              "## Table 5.2 analogue: increase of the CZ task quality, TS over NTS planning\n",
              "| object | task | TS optimum | TS quality of the ε-optimal pair | increase % |", "|---|---|---|---|---|"]
     for r in inc_rows:
@@ -254,7 +262,7 @@ def _pair_cases(tables_fn, n_hypotheses, metric, objects_, friction=None):
 
 
 def experiment_3(*, out=None, tables_fn: Optional[Callable] = None, n_hypotheses=30, ps=0.5,
-                 noise: Optional[ObservationNoise] = None, key=None, objects_=HOUSEHOLD) -> dict:
+                 noise: Optional[ObservationNoise] = None, key=None, execution: str = "physical", objects_=HOUSEHOLD) -> dict:
     """Exp. 3 (Tables 5.5, 5.6): homogeneous vs heterogeneous Barrett/Jaco groups, both orders.
 
     Five household objects; BB, JJ (identical, Table 5.5a) and BJ, JB (heterogeneous,
@@ -263,7 +271,7 @@ def experiment_3(*, out=None, tables_fn: Optional[Callable] = None, n_hypotheses
     tables_fn = tables_fn or _default_tables_fn()
     rows_id, rows_het, maps = [], [], []
     for obj, combo, t in _pair_cases(tables_fn, n_hypotheses, "epsilon", objects_):
-        r = _run_case(t, ps, noise, key)
+        r = _run_case(t, ps, noise, key, execution)
         r["case"] = f"{obj} {combo}"
         (rows_id if combo in ("BB", "JJ") else rows_het).append(r)
         md = _maps_dir(out, 3)
@@ -276,17 +284,17 @@ def experiment_3(*, out=None, tables_fn: Optional[Callable] = None, n_hypotheses
         for hands in (["barrett", "barrett"], ["jaco", "jaco"]):
             f = None if fr is None else [fr[h] for h in hands]
             t = tables_fn(obj5, hands, n_hypotheses, metric="epsilon", friction=f)
-            r = _run_case(t, ps, noise, key)
+            r = _run_case(t, ps, noise, key, execution)
             r["case"] = f"{label} {_combo(hands)}"
             friction_rows.append(r)
-    res = {"experiment": 3, "tables": ["5.5", "5.6"], "source": _sources(rows_id + rows_het), "ps": ps,
+    res = {"experiment": 3, "tables": ["5.5", "5.6"], "source": _sources(rows_id + rows_het), "ps": ps, "execution": execution,
            "identical": rows_id, "heterogeneous": rows_het, "friction": friction_rows,
            "average_percent_identical": _averages(rows_id, APPROACHES),
            "average_percent_heterogeneous": _averages(rows_het, APPROACHES), "maps": maps}
     cols = ("CZ", "DIB", "DI", "DA", "DE")
     md = "\n".join([
         "# Experiment 3 — homogeneous vs heterogeneous groups (Tables 5.5, 5.6)\n",
-        f"Source: **{res['source']}** tables, metric ε, PS = {ps}. B = Barrett (μ 0.4), J = Jaco (μ 1.0); "
+        f"Source: **{res['source']}** tables, metric ε, PS = {ps}{_execution_note(execution)}. B = Barrett (μ 0.4), J = Jaco (μ 1.0); "
         "the first letter grasps first.\n",
         "## Table 5.5a analogue: identical embodiments, % of CZ\n", _md_table(rows_id, cols), "",
         "## Table 5.5b analogue: heterogeneous embodiments, % of CZ\n", _md_table(rows_het, cols), "",
@@ -296,31 +304,31 @@ def experiment_3(*, out=None, tables_fn: Optional[Callable] = None, n_hypotheses
 
 
 def experiment_4(*, out=None, tables_fn: Optional[Callable] = None, n_hypotheses=10, ps=0.5,
-                 noise: Optional[ObservationNoise] = None, key=None, obj="household5") -> dict:
+                 noise: Optional[ObservationNoise] = None, key=None, execution: str = "physical", obj="household5") -> dict:
     """Exp. 4 (Table 5.7): three robots, all eight Barrett/Jaco combinations, on one object."""
     tables_fn = tables_fn or _default_tables_fn()
     rows = []
     for hands in itertools.product(("barrett", "jaco"), repeat=3):
         t = tables_fn(obj, list(hands), n_hypotheses, metric="epsilon")
-        r = _run_case(t, ps, noise, key)
+        r = _run_case(t, ps, noise, key, execution)
         r["case"] = _combo(hands)
         rows.append(r)
     cols = ("CZ", "DIB", "DI", "DA", "DE")
-    res = {"experiment": 4, "table": "5.7", "source": _sources(rows), "ps": ps, "object": obj, "cases": rows,
+    res = {"experiment": 4, "table": "5.7", "source": _sources(rows), "ps": ps, "execution": execution, "object": obj, "cases": rows,
            "average_percent": _averages(rows, APPROACHES), "maps": []}
     md = (f"# Experiment 4 — three robots (Table 5.7)\n\nSource: **{res['source']}** tables, {obj}, metric ε, "
-          f"{n_hypotheses} hypotheses per robot, PS = {ps}.\n\n% of CZ:\n\n" + _md_table(rows, cols)
+          f"{n_hypotheses} hypotheses per robot, PS = {ps}{_execution_note(execution)}.\n\n% of CZ:\n\n" + _md_table(rows, cols)
           + "\n\nAchieved ε:\n\n" + _md_table(rows, cols, key="quality", fmt="{:.4f}") + "\n")
     return _write(out, 4, res, md)
 
 
 def experiment_5(*, out=None, tables_fn: Optional[Callable] = None, n_hypotheses=30, ps=0.5,
-                 noise: Optional[ObservationNoise] = None, key=None, objects_=HOUSEHOLD) -> dict:
+                 noise: Optional[ObservationNoise] = None, key=None, execution: str = "physical", objects_=HOUSEHOLD) -> dict:
     """Exp. 5 (Table 5.8): strictly decentralized SDIB/SDI/SDA/SDE vs CZ, as Exp. 3."""
     tables_fn = tables_fn or _default_tables_fn()
     rows_id, rows_het, maps = [], [], []
     for obj, combo, t in _pair_cases(tables_fn, n_hypotheses, "epsilon", objects_):
-        r = _run_case(t, ps, noise, key)
+        r = _run_case(t, ps, noise, key, execution)
         r["case"] = f"{obj} {combo}"
         (rows_id if combo in ("BB", "JJ") else rows_het).append(r)
         md = _maps_dir(out, 5)
@@ -333,12 +341,12 @@ def experiment_5(*, out=None, tables_fn: Optional[Callable] = None, n_hypotheses
     )
     qual = lambda rows, a: [r["approaches"][a]["quality"] for r in rows]  # noqa: E731
     tests = {f"CZ_vs_{a}": sign_test(qual(rows_het, "CZ"), qual(rows_het, a)) for a in SD_APPROACHES[1:]}
-    res = {"experiment": 5, "table": "5.8", "source": _sources(rows_id + rows_het), "ps": ps,
+    res = {"experiment": 5, "table": "5.8", "source": _sources(rows_id + rows_het), "ps": ps, "execution": execution,
            "identical": rows_id, "heterogeneous": rows_het, "identical_sd_equals_d": bool(same),
            "average_percent_identical": _averages(rows_id, APPROACHES),
            "average_percent_heterogeneous": _averages(rows_het, APPROACHES), "sign_tests": tests, "maps": maps}
     lines = ["# Experiment 5 — strictly decentralized (Table 5.8)\n",
-             f"Source: **{res['source']}** tables, metric ε, PS = {ps}; the first letter is the leader.\n",
+             f"Source: **{res['source']}** tables, metric ε, PS = {ps}{_execution_note(execution)}; the first letter is the leader.\n",
              f"Identical embodiments: SD choices equal D choices in every case: **{same}**.\n",
              "## Heterogeneous groups, % of CZ\n", _md_table(rows_het, SD_APPROACHES), "",
              "## Identical groups, % of CZ\n", _md_table(rows_id, SD_APPROACHES), "",
