@@ -49,6 +49,21 @@ def test_sweep_matches_plan_all_and_resumes(tables, tmp_path):
     assert mco._approaches.TRACE_COUNT["plan"] == before  # the recomputed chunk reused the compiled kernel
     with pytest.raises(InputError, match="another configuration"):
         _sweep.run_sweep(tables, labels, ps=(0.3,), out=out, progress=False)
+    with pytest.raises(InputError, match="another configuration"):  # the execution rule is part of the sweep
+        _sweep.run_sweep(tables, labels, ps=ps, sigma_pos=(0.0, 0.05), seeds=2, chunk=6, out=out, progress=False,
+                         execution="own_model")
+
+
+def test_sweep_own_model_execution_matches_plan_all(tables):
+    s = _sweep.run_sweep(tables, ["box BJ", "h5 BJ", "h5 JJ"], ps=(0.5,), chunk=4, progress=False,
+                         execution="own_model")
+    assert s["execution"] == "own_model"
+    for t, r in zip(tables, s["rows"]):
+        ref = np.asarray(mco.plan_all(t, ps=0.5, execution="own_model").percent)
+        got = np.array([r["mean_percent"][a] for a in mco.APPROACHES])
+        np.testing.assert_allclose(got, ref, rtol=1e-12, atol=1e-9)
+    with pytest.raises(InputError, match="execution"):
+        _sweep.run_sweep(tables, ["a", "b", "c"], execution="oracle", progress=False)
 
 
 def test_sweep_input_errors(tables):

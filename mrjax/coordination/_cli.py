@@ -60,7 +60,8 @@ def _sweep(args) -> int:
                 tables.append(t)
                 labels.append(f"{obj.strip()} {combo.strip().upper()}" + (f" {task}" if task else ""))
     summary = run_sweep(tables, labels, ps=args.ps, sigma_pos=args.sigma_pos, sigma_rot=args.sigma_rot,
-                        seeds=args.seeds, chunk=args.chunk, out=args.out, progress=not args.quiet)
+                        seeds=args.seeds, chunk=args.chunk, out=args.out, progress=not args.quiet,
+                        execution=args.execution)
     print(json.dumps({k: summary[k] for k in ("n_problems", "n_chunks", "devices", "source")}))
     if args.out:
         print(f"wrote {args.out}/summary.json and summary.md")
@@ -157,4 +158,6 @@ def register(subparsers) -> None:
     s.add_argument("--chunk", type=int, default=256)
     s.add_argument("--out", default="mrjax_out/sweep")
     s.add_argument("--quiet", action="store_true")
+    s.add_argument("--execution", default="physical", choices=("physical", "own_model"),
+                   help="execution rule of the approaches (see mrjax experiment --help)")
     s.set_defaults(func=_sweep)

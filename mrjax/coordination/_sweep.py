@@ -25,7 +25,7 @@ import numpy as np
 
 from mrjax._errors import FormatError, InputError
 from mrjax._io import atomic_write_json, atomic_write_text
-from mrjax.coordination._approaches import APPROACHES, _check_ps, _plan_one
+from mrjax.coordination._approaches import APPROACHES, _check_execution, _check_ps, _plan_one
 from mrjax.coordination._tables import CoordinationTables
 
 
@@ -42,19 +42,19 @@ def stack_tables(tables: Sequence[CoordinationTables]) -> CoordinationTables:
     return jax.tree.map(lambda *a: jnp.stack(a), *tables)
 
 
-def _kernel(stacked, idx, ps, sig, keys, rot_weight):
+def _kernel(stacked, idx, ps, sig, keys, rot_weight, execution="physical"):
     n = len(stacked.single)
 
     def one(i, p, s, k):
         t = jax.tree.map(lambda a: a[i], stacked)
         z = jax.random.normal(k, (n, n, 6), dtype=t.true.dtype)
         scale = jnp.concatenate([jnp.full((3,), s[0]), jnp.full((3,), s[1])]).astype(t.true.dtype)
-        return _plan_one(t, p, z * scale[None, None, :], rot_weight, APPROACHES)
+        return _plan_one(t, p, z * scale[None, None, :], rot_weight, APPROACHES, execution)
 
     return jax.vmap(one)(idx, ps, sig, keys)
 
 
-_kernel_jit = jax.jit(_kernel)
+_kernel_jit = jax.jit(_kernel, static_argnames=("execution",))
 
 
 class _Progress:
@@ -93,6 +93,7 @@ def run_sweep(
     chunk: int = 256,
     out=None,
     progress: bool = True,
+    execution: str = "physical",
 ) -> dict:
     """All nine approaches over tables × PS × noise × seeds, chunked, sharded and resumable.
 
@@ -107,6 +108,8 @@ def run_sweep(
         chunk: problems per kernel call (rounded up to a multiple of the device count).
         out: output folder (chunks, summary); None keeps results in memory only.
         progress: show a progress bar (tqdm if installed, else plain lines).
+        execution: ``"physical"`` or ``"own_model"``, the execution rule of the approaches
+            (see :func:`mrjax.coordination.plan`).
 
     Returns:
         Summary dict: ``rows`` with mean/min % of optimum per approach for every
@@ -123,6 +126,7 @@ def run_sweep(
         raise InputError(f"labels: expected {len(tables)} labels (one per table), got {len(labels)}")
     for p in ps:
         _check_ps(p)
+    execution = _check_execution(execution)
     if seeds < 1 or chunk < 1:
         raise InputError(f"seeds/chunk: expected >= 1, got seeds={seeds}, chunk={chunk}")
     stacked = stack_tables(list(tables))
@@ -139,6 +143,8 @@ def run_sweep(
     config = {"labels": list(labels), "ps": list(map(float, ps)), "sigma_pos": list(map(float, sigma_pos)),
               "sigma_rot": list(map(float, sigma_rot)), "seeds": seeds, "rot_weight": rot_weight,
               "chunk": chunk, "sizes": list(tables[0].sizes), "sources": sorted({t.source for t in tables})}
+    if execution != "physical":  # (not in the default's config: sweeps written before the option still resume)
+        config["execution"] = execution
     digest = hashlib.sha256(json.dumps(config, sort_keys=True).encode()).hexdigest()[:16]
     out = None if out is None else Path(out)
     if out is not None:
@@ -177,7 +183,7 @@ def run_sweep(
         )
         args = [jax.device_put(jnp.asarray(a), shard) for a in (idx, pv.astype(dtype), sig.astype(dtype))]
         keys = jax.device_put(keys, shard)
-        choice, q, pct, ok = _kernel_jit(stacked, *args, keys, rot_weight)
+        choice, q, pct, ok = _kernel_jit(stacked, *args, keys, rot_weight, execution=execution)
         pct = np.asarray(pct)[: len(part)]
         rec = {"chunk": c, "settings": part, "percent": pct.tolist(),
                "quality": np.asarray(q)[: len(part)].tolist(), "ok": np.asarray(ok)[: len(part)].tolist()}
@@ -198,7 +204,7 @@ def run_sweep(
                      "mean_percent": dict(zip(APPROACHES, v.mean(axis=0).tolist())),
                      "min_percent": dict(zip(APPROACHES, v.min(axis=0).tolist()))})
     summary = {"n_problems": total, "n_chunks": n_chunks, "devices": nd, "source": ", ".join(config["sources"]),
-               "config": config, "rows": rows}
+               "execution": execution, "config": config, "rows": rows}
     if out is not None:
         atomic_write_json(out / "summary.json", summary)
         lines = [f"# Sweep summary ({summary['source']} tables, {total} problems, {nd} device(s))", "",
