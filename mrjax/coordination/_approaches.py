@@ -254,12 +254,10 @@ def _plan_one(tables: CoordinationTables, ps, obs_error, rot_weight, approaches:
             actual.append(a)
             ok = ok & any_
         idx = jnp.stack(actual)
+        executed = ok
         if literal:  # executed as chosen: a colliding or invalid combination is a failed grasp
-            chosen = ok
             ok = ok & feas[tuple(jnp.maximum(i, 0) for i in actual)]
-            results.append((jnp.where(chosen, idx, -1), ok))
-        else:
-            results.append((jnp.where(ok, idx, -1), ok))
+        results.append((jnp.where(executed, idx, -1), ok))
 
     choice = jnp.stack([r[0] for r in results])
     ok = jnp.stack([r[1] for r in results])

@@ -96,6 +96,7 @@ def _constraints(args) -> int:
 
 def register(subparsers) -> None:
     """Add ``experiment`` and ``sweep`` to the ``mrjax`` command line."""
+    from mrjax.coordination._approaches import EXECUTIONS
     p = subparsers.add_parser("experiment", help="rerun an experiment of Ch. 5.2 (Tables 5.1-5.8)")
     p.add_argument("number", type=int, choices=[1, 2, 3, 4, 5])
     p.add_argument("--synthetic", action="store_true",
@@ -110,7 +111,7 @@ def register(subparsers) -> None:
     p.add_argument("--sigma-pos", type=float, default=0.0, help="observation position noise [m]")
     p.add_argument("--sigma-rot", type=float, default=0.0, help="observation rotation noise [rad]")
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--execution", default="physical", choices=("physical", "own_model"),
+    p.add_argument("--execution", default="physical", choices=EXECUTIONS,
                    help="physical (default): robots choose only among grasps they can physically execute next to "
                         "those in place; own_model: each robot's own model only, as (4.3)-(4.19) read literally "
                         "(a colliding or invalid choice is executed and scores 0)")
@@ -158,6 +159,6 @@ def register(subparsers) -> None:
     s.add_argument("--chunk", type=int, default=256)
     s.add_argument("--out", default="mrjax_out/sweep")
     s.add_argument("--quiet", action="store_true")
-    s.add_argument("--execution", default="physical", choices=("physical", "own_model"),
+    s.add_argument("--execution", default="physical", choices=EXECUTIONS,
                    help="execution rule of the approaches (see mrjax experiment --help)")
     s.set_defaults(func=_sweep)
