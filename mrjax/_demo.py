@@ -43,6 +43,7 @@ def run_demo(*, object_name="table_1.9kg", hands=("barrett", "jaco"), n=40, ps=0
     from mrjax import coordination as mco
     from mrjax import models, planning, sim
     from mrjax._io import atomic_write_json, atomic_write_text
+    from mrjax._provenance import provenance
     from mrjax.coordination._experiments import quality_map
     from mrjax.quality import force_closure, primitive_wrenches
 
@@ -124,6 +125,7 @@ def run_demo(*, object_name="table_1.9kg", hands=("barrett", "jaco"), n=40, ps=0
         "backend": backend, "grasps": stats, "plans": res_plans, "lifts": lifts, "timings_s": timings, "files": files,
         "table_shape": list(true.shape),
         "feasible_combinations": int(np.sum(np.asarray(tables.feasible))) if hasattr(tables, "feasible") else None,
+        "provenance": provenance(),
     }
     atomic_write_json(out / "demo.json", result)
     atomic_write_text(out / "demo.md", f"# mrjax demo\n\n{md}\n" + (f"\n## Lift tests (M1-M5)\n\n{lift_md}\n" if lift_md else ""))

@@ -117,6 +117,13 @@ def test_experiments_small(tmp_path):
     assert "synthetic" in md and "| CZ | DI | DA | DE |" in md
     saved = json.loads((tmp_path / "experiment_1" / "results.json").read_text())
     assert saved["average_percent"]["CZ"] == pytest.approx(100.0)
+    # the versions that made it: those of the running process, read independently here
+    import jax
+    import mujoco
+
+    prov = saved["provenance"]
+    assert prov["versions"]["mujoco"] == mujoco.__version__ and prov["versions"]["jax"] == jax.__version__
+    assert prov["backend"] == jax.default_backend()
 
     r2 = run_experiment(2, out=tmp_path, n_hypotheses=n, task_names=("T1", "T5"))
     for inc in r2["increase"]:

@@ -175,6 +175,9 @@ def test_lift_experiment_lifts_each_approachs_top_grasps(provider, tmp_path):
         assert direct.as_dict()["M1"] == pytest.approx(rows[0]["M1"], abs=1e-12)
     saved = json.loads((tmp_path / "lift_experiment" / "results.json").read_text())
     assert saved["rows"] == json.loads(json.dumps(rows)) and saved["source"] == "pipeline"
+    import mujoco
+
+    assert saved["provenance"]["versions"]["mujoco"] == mujoco.__version__
     assert (tmp_path / "lift_experiment" / "table.md").read_text().count("\n| ") == len(rows) + 1  # + the header
     # with the arms: only reachable grasps are lifted, at the pose of best reachability
     from mrjax.coordination._constraints import reachable_sets

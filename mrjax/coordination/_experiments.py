@@ -26,6 +26,7 @@ import numpy as np
 
 from mrjax._errors import InputError
 from mrjax._io import atomic_write_bytes, atomic_write_json, atomic_write_text
+from mrjax._provenance import provenance
 from mrjax.coordination._approaches import APPROACHES, plan_all
 from mrjax.coordination._observe import ObservationNoise
 from mrjax.coordination._tables import CoordinationTables, permute_robots
@@ -149,6 +150,7 @@ def _write(out, k: int, result: dict, md: str) -> dict:
     if out is None:
         return result
     d = Path(out) / f"experiment_{k}"
+    result["provenance"] = provenance()
     atomic_write_json(d / "results.json", result)
     atomic_write_text(d / "table.md", md.rstrip() + "\n")
     result["files"] = [str(d / "results.json"), str(d / "table.md")] + result.get("maps", [])

@@ -25,6 +25,7 @@ import numpy as np
 
 from mrjax._errors import InputError
 from mrjax._io import atomic_write_json, atomic_write_text
+from mrjax._provenance import provenance
 
 #: The dissertation's physical experiment compared these approaches (Tables 6.2-6.3).
 LIFT_APPROACHES = ("CZ", "DI", "DA", "DE")
@@ -155,6 +156,7 @@ def save_result(result: dict, out, name: str) -> dict:
     ``out/name/table.md``, atomically, and list them in ``result["files"]``; nothing when ``out`` is None."""
     if out is not None:
         d = Path(out) / name
+        result["provenance"] = provenance()
         atomic_write_json(d / "results.json", {k: v for k, v in result.items() if k != "files"})
         atomic_write_text(d / "table.md", result["markdown"])
         result["files"] = [str(d / "results.json"), str(d / "table.md")]

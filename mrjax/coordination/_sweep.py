@@ -25,6 +25,7 @@ import numpy as np
 
 from mrjax._errors import FormatError, InputError
 from mrjax._io import atomic_write_json, atomic_write_text
+from mrjax._provenance import provenance
 from mrjax.coordination._approaches import APPROACHES, _check_execution, _check_ps, _plan_one
 from mrjax.coordination._tables import CoordinationTables
 
@@ -204,7 +205,7 @@ def run_sweep(
                      "mean_percent": dict(zip(APPROACHES, v.mean(axis=0).tolist())),
                      "min_percent": dict(zip(APPROACHES, v.min(axis=0).tolist()))})
     summary = {"n_problems": total, "n_chunks": n_chunks, "devices": nd, "source": ", ".join(config["sources"]),
-               "execution": execution, "config": config, "rows": rows}
+               "execution": execution, "config": config, "rows": rows, "provenance": provenance()}
     if out is not None:
         atomic_write_json(out / "summary.json", summary)
         lines = [f"# Sweep summary ({summary['source']} tables, {total} problems, {nd} device(s))", "",
