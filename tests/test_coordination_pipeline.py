@@ -224,6 +224,17 @@ def test_constraints_experiment_filters_unreachable_grasps(provider, tmp_path):
     for a, vals in res["average"].items():
         assert all(v is None or 0.0 <= v <= 100.0 + 1e-9 for v in vals), a
     saved = json.loads((tmp_path / "constraints_experiment" / "results.json").read_text())
-    assert saved["average"] == json.loads(json.dumps(res["average"]))
+    assert saved["average"] == json.loads(json.dumps(res["average"])) and saved["arm_collisions"] is True
+    # the arms' links checked against the object and floor: a subset of the grasps reachable by IK alone, and
+    # the experiment's counts are those of the checked sets
+    from mrjax.coordination._constraints import reachable_sets
+
+    gs = [provider.grasps("household5", h, N) for h in ("barrett", "jaco")]
+    for p in res["poses"]:
+        sets_c, counts_c = reachable_sets(obj, ["barrett", "jaco"], gs, yaw_deg=p["yaw_deg"])
+        sets_p, counts_p = reachable_sets(obj, ["barrett", "jaco"], gs, yaw_deg=p["yaw_deg"], arm_collisions=False)
+        assert counts_c == p["reachable"]
+        for a, b in zip(sets_c, sets_p):
+            assert np.all(np.asarray(a.ok) <= np.asarray(b.ok))
     with pytest.raises(InputError, match="hands"):
         constraints_experiment("household5", ["barrett", "shadow"], N, tables_fn=provider)

@@ -85,3 +85,120 @@ def test_reachability_bad_inputs():
         mco.grasp_reachability(gs, arm, np.eye(4), restarts=0)
     with pytest.raises(InputError, match="grasps"):
         mco.grasp_reachability(object(), arm, np.eye(4))
+
+
+def _segment_box_distance(a, b, h, n=2001):
+    """Distance from segment a-b to the axis-aligned box [-h, h] at the origin: the point-box distance along
+    the segment (a convex function) minimised on a fine grid refined by golden-section search."""
+    from scipy.optimize import minimize_scalar
+
+    def f(t):
+        p = a + t * (b - a)
+        return float(np.linalg.norm(np.maximum(np.abs(p) - h, 0.0)))
+
+    ts = np.linspace(0, 1, n)
+    grid = np.linalg.norm(np.maximum(np.abs(a + ts[:, None] * (b - a)) - h, 0.0), axis=1)
+    i = int(np.argmin(grid))
+    lo, hi = ts[max(i - 1, 0)], ts[min(i + 1, n - 1)]
+    return min(float(grid[i]), minimize_scalar(f, bounds=(lo, hi), method="bounded", options={"xatol": 1e-10}).fun)
+
+
+def _link_gaps(arm_name, q, box_centre, h):
+    """Per configuration and link: (gap to the box, lowest point's height), from mrjax's FK of the joint
+    origins and the published link radii of mrjax.kinematics._dh (a link runs from its joint's origin to the
+    next one's, the last to the end-effector site)."""
+    import jax
+    import jax.numpy as jnp
+
+    from mrjax.kinematics._dh import ARMS
+    from mrjax.kinematics._fk import chain_single
+
+    arm = mk.load_arm(arm_name)
+    _, p_ee, _, pj = jax.vmap(lambda qk: chain_single(arm, qk))(jnp.asarray(q))
+    pts = np.concatenate([np.asarray(pj), np.asarray(p_ee)[:, None]], axis=1)
+    out = []
+    for pk in pts:
+        gaps, lows = [], []
+        for i, r in enumerate(ARMS[arm_name].radius):
+            a, b = pk[i], pk[i + 1]
+            gaps.append(_segment_box_distance(a - box_centre, b - box_centre, h) - r)
+            lows.append(min(a[2], b[2]) - r)
+        out.append((np.array(gaps), np.array(lows)))
+    return out
+
+
+@pytest.mark.parametrize("arm_name", ["jaco", "kuka_lwr4p"])
+def test_arm_collisions_match_capsule_box_geometry(arm_name):
+    """MuJoCo C's verdict on the arm's links against a box object and the floor equals the exact capsule-box
+    distances (all links but the hand's mount) and the links' lowest points (all but the first) on every
+    configuration farther than 2 mm from the boundary."""
+    import trimesh
+    from types import SimpleNamespace
+
+    from mrjax.coordination._reach import arm_collisions
+
+    arm = mk.load_arm(arm_name)
+    h = np.array([0.1, 0.15, 0.2])
+    box = trimesh.creation.box(extents=2 * h)
+    box.apply_translation([0, 0, h[2]])  # on the floor z = 0 of the object frame
+    obj = SimpleNamespace(mesh=box, collision_meshes=[box])
+    T_obj_base = np.eye(4)
+    T_obj_base[:3, 3] = [-0.35, 0.05, 0.0]
+    centre = np.array([0.35, -0.05, h[2]])  # the box centre in the base frame
+    rng = np.random.default_rng(11)
+    q = rng.uniform(np.asarray(arm.q_min), np.asarray(arm.q_max), size=(150, arm.n_dof))
+    got_obj = arm_collisions(arm, q, T_obj_base, obj, floor=False)
+    got_all = arm_collisions(arm, q, T_obj_base, obj)
+    n_checked = 0
+    link_gaps = _link_gaps(arm_name, q, centre, h)
+    for k in range(len(q)):
+        gaps, lows = link_gaps[k]
+        g_obj, g_floor = gaps[:-1], lows[1:-1]  # not the hand's mount; not the first link on the floor
+        if np.min(np.abs(g_obj)) < 2e-3 or np.min(np.abs(g_floor)) < 2e-3:
+            continue
+        n_checked += 1
+        assert got_obj[k] == bool(np.any(g_obj < 0)), k
+        assert got_all[k] == bool(np.any(g_obj < 0) or np.any(g_floor < 0)), k
+    assert n_checked > 100 and 0 < got_obj.sum() < len(q) and got_all.sum() > got_obj.sum()
+    # clearance: a 5 cm margin turns configurations with a link 0-5 cm from the box into collisions
+    near = arm_collisions(arm, q, T_obj_base, obj, floor=False, clearance=0.05)
+    for k in range(len(q)):
+        g_obj = link_gaps[k][0][:-1]
+        if np.min(np.abs(g_obj - 0.05)) > 2e-3:
+            assert near[k] == bool(np.any(g_obj < 0.05)), k
+    assert bool(arm_collisions(arm, q[0], T_obj_base, obj)) == got_all[0]  # one configuration
+    with pytest.raises(InputError, match="q"):
+        arm_collisions(arm, q[:, :2], T_obj_base, obj)
+    with pytest.raises(InputError, match="q"):
+        arm_collisions(arm, np.full(arm.n_dof, np.nan), T_obj_base, obj)
+    with pytest.raises(InputError, match="clearance"):
+        arm_collisions(arm, q, T_obj_base, obj, clearance=-1.0)
+
+
+def test_reachability_with_the_object_keeps_collision_free_solutions():
+    """With the object, a grasp is reachable only by a collision-free IK solution: a subset of the reachable
+    grasps, each returned configuration clear of the object and the floor, and the same grasp set otherwise."""
+    import trimesh
+    from types import SimpleNamespace
+
+    from mrjax.coordination._reach import arm_collisions
+
+    arm = mk.load_arm("jaco")
+    rng = np.random.default_rng(5)
+    h = np.array([0.08, 0.08, 0.15])
+    box = trimesh.creation.box(extents=2 * h)
+    box.apply_translation([0, 0, h[2]])
+    obj = SimpleNamespace(mesh=box, collision_meshes=[box])
+    T_obj_base = np.eye(4)
+    T_obj_base[:3, 3] = [-0.4, 0.0, 0.0]
+    # palm poses around the box the arm reaches (MuJoCo C FK of random configurations), some of them with links
+    # through the box
+    lo, hi = np.asarray(arm.q_min), np.asarray(arm.q_max)
+    qs = rng.uniform(np.maximum(lo, -2.5), np.minimum(hi, 2.5), size=(24, arm.n_dof))
+    T = np.stack([T_obj_base @ _mj_site_pose("jaco", q) for q in qs])
+    gs = _grasp_set(T)
+    free, q_free = mco.grasp_reachability(gs, arm, T_obj_base, restarts=32, obj=obj)
+    plain, _ = mco.grasp_reachability(gs, arm, T_obj_base, restarts=32)
+    assert np.all(free <= plain) and free.sum() < plain.sum()
+    assert not np.any(arm_collisions(arm, q_free[free], T_obj_base, obj))
+    assert np.all(np.isnan(q_free[~free]))

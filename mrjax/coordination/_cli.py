@@ -75,7 +75,8 @@ def _lift(args) -> int:
     hands = [h.strip() for h in args.hands.split(",") if h.strip()]
     tf = PipelineTables(backend=args.backend, verbose=not args.quiet)
     res = lift_experiment(args.object, hands, args.n, approaches=args.approaches.split(","), top=args.top,
-                          ps=args.ps, reachable=args.reachable, yaw_deg=args.yaw, tables_fn=tf, out=args.out)
+                          ps=args.ps, reachable=args.reachable, yaw_deg=args.yaw,
+                          arm_collisions=not args.no_arm_collisions, tables_fn=tf, out=args.out)
     print(res["markdown"])
     print("\n".join(f"wrote {f}" for f in res["files"]))
     return 0
@@ -88,7 +89,8 @@ def _constraints(args) -> int:
     hands = [h.strip() for h in args.hands.split(",") if h.strip()]
     tf = PipelineTables(backend=args.backend, verbose=not args.quiet)
     res = constraints_experiment(args.object, hands, args.n, n_poses=args.poses, top=args.top, ps=args.ps,
-                                 base_distance=args.base_distance, tables_fn=tf, out=args.out)
+                                 base_distance=args.base_distance, arm_collisions=not args.no_arm_collisions,
+                                 tables_fn=tf, out=args.out)
     print(res["markdown"])
     print("\n".join(f"wrote {f}" for f in res["files"]))
     return 0
@@ -128,6 +130,8 @@ def register(subparsers) -> None:
                     help="only grasps the arms reach (Barrett on an LWR4+, Jaco on a Jaco arm; see mrjax constraints)")
     lp.add_argument("--yaw", type=float, default=None,
                     help="--reachable: object pose [deg] (default: the pose of 8 with the best reachability)")
+    lp.add_argument("--no-arm-collisions", action="store_true",
+                    help="--reachable: do not check the arms' links against the object and the floor")
     lp.add_argument("--backend", default="mujoco", choices=("mujoco", "mujoco-mp", "mjx"))
     lp.add_argument("--quiet", action="store_true")
     lp.add_argument("--out", default="mrjax_out")
@@ -142,6 +146,8 @@ def register(subparsers) -> None:
     cp.add_argument("--top", type=int, default=3)
     cp.add_argument("--ps", type=float, default=0.5)
     cp.add_argument("--base-distance", type=float, default=0.65, help="arm base to object axis [m]")
+    cp.add_argument("--no-arm-collisions", action="store_true",
+                    help="reachability alone: do not check the arms' links against the object and the floor")
     cp.add_argument("--backend", default="mujoco", choices=("mujoco", "mujoco-mp", "mjx"))
     cp.add_argument("--quiet", action="store_true")
     cp.add_argument("--out", default="mrjax_out")

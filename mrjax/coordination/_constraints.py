@@ -16,8 +16,11 @@ Kinova Jaco arm carrying its own hand, bases on the floor (the object's support 
 (0.65 m) on either side of the object along x, each facing it; the Barrett palm sits 84 mm along the LWR's flange
 axis (the BH-282's wrist-to-palm distance D_w), the Jaco palm at the Jaco's end-effector site (the published DH
 table's D6 ends at the hand). Turning the object by ``yaw`` is the same as turning both bases by ``-yaw`` about
-the object's vertical axis. Arm links are not collision-checked against the object (the dissertation planned
-collision-free paths with an RRT; mrjax does not plan arm paths).
+the object's vertical axis. A grasp counts as reachable when an IK solution leaves the arm's links (all but the
+hand's mount) clear of the object's convex parts and the floor (``arm_collisions=True``, the default:
+:func:`mrjax.coordination._reach.arm_collisions`, MuJoCo C), as the dissertation filtered "unreachable or
+colliding grasps". Not checked: the two arms against each other, and the path to the grasp (the dissertation
+planned collision-free paths with an RRT; mrjax does not plan arm paths).
 """
 
 from __future__ import annotations
@@ -70,21 +73,23 @@ def _mounts(hands) -> tuple[list, list]:
 
 
 def reachable_sets(obj, hands: Sequence[str], grasps: Sequence, *, yaw_deg: float = 0.0,
-                   base_distance: float = 0.65) -> tuple[list, list[int]]:
-    """The grasp sets with ``ok`` False where the robot's arm cannot reach the grasp, for the object turned by
-    ``yaw_deg``, and the reachable count per robot (the set-up of :func:`constraints_experiment`)."""
+                   base_distance: float = 0.65, arm_collisions: bool = True) -> tuple[list, list[int]]:
+    """The grasp sets with ``ok`` False where the robot's arm cannot reach the grasp (with ``arm_collisions``:
+    without its links hitting the object or the floor), for the object turned by ``yaw_deg``, and the reachable
+    count per robot (the set-up of :func:`constraints_experiment`)."""
     from mrjax.coordination._reach import reachable_grasps
 
     arms, mounts = _mounts(hands)
     bases = base_poses(obj, len(hands), base_distance=base_distance, yaw=np.radians(yaw_deg))
-    out = [reachable_grasps(g, a, T, T_ee_palm=m) for g, a, T, m in zip(grasps, arms, bases, mounts)]
+    out = [reachable_grasps(g, a, T, T_ee_palm=m, obj=obj if arm_collisions else None)
+           for g, a, T, m in zip(grasps, arms, bases, mounts)]
     return [s for s, _ in out], [int(r.sum()) for _, r in out]
 
 
 def constraints_experiment(obj: str = "table_1.9kg", hands: Sequence[str] = ("barrett", "jaco"),
                            n_hypotheses: int = 30, *, n_poses: int = 8, approaches: Sequence[str] = ("CZ", "DI", "DA", "DE"),
                            top: int = 3, ps: float = 0.5, base_distance: float = 0.65, min_reachable: int = 2,
-                           tables_fn=None, out=None) -> dict:
+                           arm_collisions: bool = True, tables_fn=None, out=None) -> dict:
     """Table 6.1 in simulation: top-``top`` ε of each approach as % of the pose's maximum, over reachable poses.
 
     Args:
@@ -95,6 +100,8 @@ def constraints_experiment(obj: str = "table_1.9kg", hands: Sequence[str] = ("ba
         approaches, top, ps: the approaches, how many grasps each, DE's PS (4.10).
         base_distance: [m] from the object's vertical axis to each arm's base.
         min_reachable: a pose counts when every robot reaches at least this many closed grasps (2).
+        arm_collisions: a grasp counts as reachable only with an IK solution whose arm links clear the object
+            and the floor (:func:`mrjax.coordination._reach.arm_collisions`); False: reachability alone.
         tables_fn: a :class:`PipelineTables` (default: MuJoCo C closing).
         out: folder for ``constraints_experiment/results.json`` and ``table.md``, or None.
 
@@ -120,7 +127,8 @@ def constraints_experiment(obj: str = "table_1.9kg", hands: Sequence[str] = ("ba
     poses = []
     for k in range(int(n_poses)):
         yaw_deg = 360.0 * k / n_poses
-        filtered, counts = reachable_sets(o, hands, grasps, yaw_deg=yaw_deg, base_distance=base_distance)
+        filtered, counts = reachable_sets(o, hands, grasps, yaw_deg=yaw_deg, base_distance=base_distance,
+                                          arm_collisions=arm_collisions)
         entry = {"yaw_deg": yaw_deg, "reachable": counts, "kept": min(counts) >= min_reachable, "top": {}}
         if entry["kept"]:
             tables = quality_tables(filtered, "epsilon", hands=hand_models, obj=o)
@@ -141,7 +149,7 @@ def constraints_experiment(obj: str = "table_1.9kg", hands: Sequence[str] = ("ba
     fmt = lambda v: "–" if v is None else f"{v:.1f}"  # noqa: E731
     lines = [f"Effect of constraints ({_model_name(obj)}, {' + '.join(hands)} on "
              f"{' + '.join(MOUNTS[h][0] for h in hands)}, {n_hypotheses} hypotheses each, {n_poses} poses; "
-             f"{len(kept)} kept)", "", "| approach | " + " | ".join(f"top {r + 1} (% of max)" for r in range(top)) + " |",
+             f"{len(kept)} kept; arm links {'checked' if arm_collisions else 'not checked'} for collisions)", "", "| approach | " + " | ".join(f"top {r + 1} (% of max)" for r in range(top)) + " |",
              "|---|" + "---|" * top]
     for a in approaches:
         lines.append(f"| {a} | " + " | ".join(fmt(v) for v in average[a]) + " |")
@@ -151,5 +159,5 @@ def constraints_experiment(obj: str = "table_1.9kg", hands: Sequence[str] = ("ba
     md = "\n".join(lines) + "\n"
     result = {"object": _model_name(obj), "hands": hands, "arms": [MOUNTS[h][0] for h in hands],
               "n_hypotheses": int(n_hypotheses), "ps": float(ps), "base_distance": float(base_distance),
-              "source": "pipeline", "poses": poses, "average": average, "markdown": md, "files": []}
+              "arm_collisions": bool(arm_collisions), "source": "pipeline", "poses": poses, "average": average, "markdown": md, "files": []}
     return save_result(result, out, "constraints_experiment")

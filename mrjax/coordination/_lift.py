@@ -70,8 +70,8 @@ def _spearman(a, b) -> Optional[float]:
 
 def lift_experiment(obj: str = "table_1.9kg", hands: Sequence[str] = ("barrett", "jaco"), n_hypotheses: int = 30, *,
                     approaches: Sequence[str] = LIFT_APPROACHES, top: int = 3, ps: float = 0.5, config=None,
-                    reachable: bool = False, yaw_deg=None, base_distance: float = 0.65, tables_fn=None,
-                    out=None) -> dict:
+                    reachable: bool = False, yaw_deg=None, base_distance: float = 0.65, arm_collisions: bool = True,
+                    tables_fn=None, out=None) -> dict:
     """Ch. 6.2.5 (Tables 6.2-6.3) in simulation: M1-M5 of each approach's top cooperative grasps, beside ε.
 
     Args:
@@ -83,10 +83,13 @@ def lift_experiment(obj: str = "table_1.9kg", hands: Sequence[str] = ("barrett",
         ps: probability of success of DE (4.10).
         config: :class:`mrjax.sim.LiftConfig`.
         reachable: keep only the grasps the robots' arms reach (:mod:`mrjax.coordination._constraints`'
-            set-up: each hand on its arm, bases ``base_distance`` from the object, opposite each other), as the
+            set-up: each hand on its arm, bases ``base_distance`` from the object, opposite each other; an IK
+            solution must leave the arm's links clear of the object and the floor), as the
             dissertation executed its grasps "for a single pose with good reachability"; the object pose is
             ``yaw_deg`` or, when None, the one of 8 (45 degrees apart) where the fewest reachable grasps of any
             robot is largest.
+        arm_collisions: with ``reachable``, an IK solution must leave the arm's links clear of the object and
+            the floor (False: reachability alone).
         tables_fn: a :class:`mrjax.coordination._pipeline.PipelineTables` (default: MuJoCo C closing).
         out: folder for ``lift_experiment/results.json`` and ``table.md`` (written atomically), or None.
 
@@ -114,9 +117,11 @@ def lift_experiment(obj: str = "table_1.9kg", hands: Sequence[str] = ("barrett",
         from mrjax.coordination._tables import quality_tables
 
         yaws = [float(yaw_deg)] if yaw_deg is not None else [45.0 * k for k in range(8)]
-        options = [(y, reachable_sets(o, hands, grasps, yaw_deg=y, base_distance=base_distance)) for y in yaws]
+        options = [(y, reachable_sets(o, hands, grasps, yaw_deg=y, base_distance=base_distance,
+                                      arm_collisions=arm_collisions)) for y in yaws]
         y, (grasps, counts) = max(options, key=lambda t: min(t[1][1]))
-        pose = {"yaw_deg": y, "reachable": counts, "base_distance": float(base_distance)}
+        pose = {"yaw_deg": y, "reachable": counts, "base_distance": float(base_distance),
+                "arm_collisions": bool(arm_collisions)}
         tables = quality_tables(grasps, "epsilon", hands=hand_models, obj=o)
     else:
         tables = tf(obj, hands, n_hypotheses)

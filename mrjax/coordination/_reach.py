@@ -3,7 +3,9 @@ in a centralized manner ... to filter out the unreachable or colliding grasps fo
 
 :func:`grasp_reachability` asks the arm's damped least-squares IK (:func:`mrjax.kinematics.ik_dls`, jitted and
 batched) for every closed grasp's palm pose, from several start configurations at once, and calls a grasp
-reachable when one of them converges within the joint limits; :func:`reachable_grasps` marks the others failed
+reachable when one of them converges within the joint limits and, given the object, leaves the arm's links clear of
+the object and the floor (:func:`arm_collisions`, MuJoCo C's collision detection on the arm at that configuration
+beside the object's convex parts); :func:`reachable_grasps` marks the others failed
 (``GraspSet.ok``), so that :func:`mrjax.coordination.quality_tables` makes them invalid for every approach, as the
 dissertation filtered its grasp sets before coordinating.
 
@@ -43,7 +45,8 @@ def _pose_to_T(poses: np.ndarray) -> np.ndarray:
 
 
 def grasp_reachability(grasps, arm, T_obj_base, *, T_ee_palm=None, restarts: int = 32, seed: int = 0,
-                       tol_pos: float = 1e-3, tol_rot: float = 1e-2, max_iters: int = 300):
+                       tol_pos: float = 1e-3, tol_rot: float = 1e-2, max_iters: int = 300, obj=None,
+                       floor: bool = True, clearance: float = 0.0):
     """Which grasps of ``grasps`` the arm can reach: ``(reachable (G,) bool, q (G, n) joint solution)``.
 
     Args:
@@ -55,10 +58,13 @@ def grasp_reachability(grasps, arm, T_obj_base, *, T_ee_palm=None, restarts: int
             uniform in the limits, from ``seed``); all are solved in one batched IK call.
         tol_pos, tol_rot: [m], [rad] convergence tolerances of the IK.
         max_iters: IK iteration cap.
+        obj: the object (an ``mrjax.models`` object with convex ``collision_meshes``); when given, a start
+            counts only if the arm at its solution is collision-free (:func:`arm_collisions`, with ``floor``
+            and ``clearance``); None: reachability alone.
 
     Returns:
-        ``reachable``: a start converged (failed closings are never reachable); ``q``: the converged joint
-        angles of the first start that converged (NaN where none did).
+        ``reachable``: a start converged (failed closings are never reachable) and, with ``obj``, left the arm
+        clear; ``q``: the joint angles of the first such start (NaN where none).
 
     Raises:
         InputError: a bad transform, ``restarts < 1``, or grasps without ``poses``.
@@ -87,6 +93,10 @@ def grasp_reachability(grasps, arm, T_obj_base, *, T_ee_palm=None, restarts: int
     Tt = np.broadcast_to(T_target[None], (restarts, G, 4, 4)).astype(dtype)
     q, info = ik_dls(arm, jnp.asarray(Tt), jnp.asarray(q0), tol_pos=tol_pos, tol_rot=tol_rot, max_iters=max_iters)
     conv = np.asarray(info.converged) & ok[None]
+    if obj is not None and conv.any():
+        r_idx, g_idx = np.nonzero(conv)
+        hit = arm_collisions(arm, np.asarray(q)[r_idx, g_idx], T_obj_base, obj, floor=floor, clearance=clearance)
+        conv[r_idx[hit], g_idx[hit]] = False
     reachable = conv.any(axis=0)
     first = np.argmax(conv, axis=0)
     q_sol = np.where(reachable[:, None], np.asarray(q)[first, np.arange(G)], np.nan)
@@ -103,3 +113,92 @@ def reachable_grasps(grasps, arm, T_obj_base, **kwargs):
 
     reach, _ = grasp_reachability(grasps, arm, T_obj_base, **kwargs)
     return dataclasses.replace(grasps, ok=jnp.asarray(np.asarray(grasps.ok, dtype=bool) & reach)), reach
+
+
+def _arm_scene_xml(arm, obj, T_obj_base, *, floor: bool, clearance: float) -> str:
+    """MJCF of the arm (world = its base frame) beside the object's convex parts and, optionally, the floor.
+
+    Only arm-object and arm-floor pairs collide: arm geoms have contype 1 / conaffinity 0, object and floor
+    geoms contype 0 / conaffinity 1. The last link (the hand's mount; the hand's own collisions are those of the
+    grasp closing) collides with nothing, the first link (on the floor) not with the floor.
+    """
+    import xml.etree.ElementTree as ET
+
+    from mrjax.kinematics._dh import DATA_ARMS
+    from mrjax.sim._scene import _fmt, _mat_to_quat, object_elements
+
+    path = DATA_ARMS / f"{arm.name}.xml"
+    if not path.exists():
+        raise InputError(f"arm: expected an arm of data/arms/ (its MJCF gives the link geometry), got {arm.name!r}")
+    root = ET.parse(path).getroot()
+    for g in root.iter("geom"):
+        g.set("contype", "1")
+        g.set("conaffinity", "0")
+        g.set("margin", repr(float(clearance)))
+    links = [b for b in root.find("worldbody").iter("body") if b.find("joint") is not None]
+    for g in links[-1].findall("geom"):
+        g.set("contype", "0")
+    assets, geoms = object_elements(obj, "convex")
+    if assets:
+        a = root.find("asset")
+        if a is None:
+            a = ET.SubElement(root, "asset")
+        a.extend(assets)
+    T_bo = np.linalg.inv(T_obj_base)
+    ob = ET.SubElement(root.find("worldbody"), "body", name="mrjax_object", pos=_fmt(T_bo[:3, 3]),
+                       quat=_fmt(_mat_to_quat(T_bo[:3, :3])))
+    ob.extend(geoms)
+    if floor:
+        zmin = float(np.asarray(obj.mesh.vertices)[:, 2].min())
+        fb = ET.SubElement(ob, "body", name="mrjax_floor", pos=f"0 0 {zmin!r}")
+        ET.SubElement(fb, "geom", name="mrjax_floor", type="plane", size="0 0 1", contype="0", conaffinity="1")
+        c = root.find("contact")
+        if c is None:
+            c = ET.SubElement(root, "contact")
+        ET.SubElement(c, "exclude", body1="mrjax_floor", body2=links[0].get("name"))
+    return ET.tostring(root, encoding="unicode")
+
+
+def arm_collisions(arm, q, T_obj_base, obj, *, floor: bool = True, clearance: float = 0.0) -> np.ndarray:
+    """Which arm configurations hit the object or the floor: ``(K,)`` bool (Ch. 6.2.2's collision check).
+
+    The arm's links (capsules of its MJCF in ``data/arms/``) at each configuration against the object's convex
+    parts and, with ``floor``, the support plane under the object (its lowest vertex), by MuJoCo C's collision
+    detection (``mj_kinematics`` + ``mj_collision``). Not checked: the last link, which carries the hand (the
+    hand's collisions with the object are the grasp closing's), the first link against the floor it stands on,
+    and links against each other or another arm.
+
+    Args:
+        arm: a :class:`mrjax.kinematics.Arm` of ``data/arms/`` (``load_arm("jaco")``, ``"kuka_lwr4p"``).
+        q: ``(K, n)`` or ``(n,)`` joint angles.
+        T_obj_base: ``(4, 4)`` the arm's base in the object frame.
+        obj: the object (convex ``collision_meshes``, else its mesh's convex hull; ``mesh`` for the floor).
+        floor: check the floor too.
+        clearance: [m] a link closer than this to the object or floor counts as a collision (0: touching or
+            penetrating only).
+
+    Raises:
+        InputError: bad ``q`` shape, non-finite ``q``, negative ``clearance``, an arm without an MJCF in
+            ``data/arms/``, or a bad transform.
+    """
+    import mujoco
+
+    T_ob = _as_T(T_obj_base, "T_obj_base")
+    q = np.asarray(q, dtype=float)
+    single = q.ndim == 1
+    q = np.atleast_2d(q)
+    if q.ndim != 2 or q.shape[1] != arm.n_dof:
+        raise InputError(f"q: expected shape (K, {arm.n_dof}) or ({arm.n_dof},), got {np.shape(q)}")
+    if not np.all(np.isfinite(q)):
+        raise InputError("q: expected finite joint angles")
+    if not (np.isfinite(clearance) and clearance >= 0):
+        raise InputError(f"clearance: expected a finite value >= 0, got {clearance!r}")
+    m = mujoco.MjModel.from_xml_string(_arm_scene_xml(arm, obj, T_ob, floor=floor, clearance=float(clearance)))
+    d = mujoco.MjData(m)
+    out = np.zeros(len(q), dtype=bool)
+    for k, qk in enumerate(q):
+        d.qpos[: arm.n_dof] = qk
+        mujoco.mj_kinematics(m, d)
+        mujoco.mj_collision(m, d)
+        out[k] = bool(d.ncon) and bool(np.any(d.contact.dist[: d.ncon] < clearance))
+    return out[0] if single else out
