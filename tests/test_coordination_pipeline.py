@@ -236,5 +236,36 @@ def test_constraints_experiment_filters_unreachable_grasps(provider, tmp_path):
         assert counts_c == p["reachable"]
         for a, b in zip(sets_c, sets_p):
             assert np.all(np.asarray(a.ok) <= np.asarray(b.ok))
+        # the pairs whose arms intersect: those of arms_collide on the reachable grasps' IK solutions
+        from mrjax.coordination._constraints import _reach, arm_pair_collisions
+        from mrjax.coordination._reach import arms_collide
+
+        _, counts_x, extra = arm_pair_collisions(obj, ["barrett", "jaco"], gs, yaw_deg=p["yaw_deg"])
+        _, masks, qs, arms, bases = _reach(obj, ["barrett", "jaco"], gs, p["yaw_deg"], 0.65, True)
+        assert counts_x == counts_c and p["arm_pair_collisions"] == int(extra[(0, 1)].sum())
+        np.testing.assert_array_equal(extra[(0, 1)], arms_collide(arms[0], qs[0], bases[0], arms[1], qs[1], bases[1]))
+        assert not extra[(0, 1)][~masks[0]].any() and not extra[(0, 1)][:, ~masks[1]].any()
     with pytest.raises(InputError, match="hands"):
         constraints_experiment("household5", ["barrett", "shadow"], N, tables_fn=provider)
+
+
+def test_quality_tables_extra_collisions(provider):
+    """Further pairwise collisions (the arms' links) are ORed into the true tables' collisions and remove those
+    combinations from the feasible set, and nothing else changes (the robots' own models do not see them)."""
+    hands = [provider.hand("barrett"), provider.hand("jaco")]
+    gs = [provider.grasps("household5", h, N) for h in ("barrett", "jaco")]
+    obj = provider.object("household5")
+    base = mco.quality_tables(gs, hands=hands, obj=obj)
+    rng = np.random.default_rng(0)
+    extra = rng.random((gs[0].n, gs[1].n)) < 0.4
+    t = mco.quality_tables(gs, hands=hands, obj=obj, extra_collisions={(0, 1): extra})
+    np.testing.assert_array_equal(np.asarray(t.collision), np.asarray(base.collision) | extra)
+    np.testing.assert_array_equal(np.asarray(t.feasible), np.asarray(base.feasible) & ~extra)
+    np.testing.assert_array_equal(np.asarray(t.true), np.asarray(base.true))
+    for a, b in zip(t.own_feasible, base.own_feasible):
+        for x, y in zip(a, b):
+            np.testing.assert_array_equal(np.asarray(x), np.asarray(y))
+    with pytest.raises(InputError, match="extra_collisions"):
+        mco.quality_tables(gs, hands=hands, obj=obj, extra_collisions={(1, 0): extra.T})
+    with pytest.raises(InputError, match="extra_collisions"):
+        mco.quality_tables(gs, hands=hands, obj=obj, extra_collisions={(0, 1): extra[:1]})

@@ -202,3 +202,75 @@ def test_reachability_with_the_object_keeps_collision_free_solutions():
     assert np.all(free <= plain) and free.sum() < plain.sum()
     assert not np.any(arm_collisions(arm, q_free[free], T_obj_base, obj))
     assert np.all(np.isnan(q_free[~free]))
+
+
+def _segment_segment_distance(a0, a1, b0, b1, n=101, refine_below=None):
+    """Distance between segments a0-a1 and b0-b1: a grid over both parameters refined by a bounded
+    minimisation of the (convex) distance function (only where the grid's value is below ``refine_below``;
+    the grid overestimates by at most a grid step, under 1 cm for links under 1 m)."""
+    from scipy.optimize import minimize
+
+    s = np.linspace(0, 1, n)
+    pa = a0 + s[:, None] * (a1 - a0)
+    pb = b0 + s[:, None] * (b1 - b0)
+    d = np.linalg.norm(pa[:, None] - pb[None], axis=-1)
+    i, j = np.unravel_index(np.argmin(d), d.shape)
+    if refine_below is not None and d[i, j] > refine_below:
+        return float(d[i, j])
+
+    def f(x):
+        return float(np.linalg.norm(a0 + x[0] * (a1 - a0) - b0 - x[1] * (b1 - b0)))
+
+    r = minimize(f, [s[i], s[j]], bounds=[(0, 1), (0, 1)], method="L-BFGS-B", options={"ftol": 1e-14, "gtol": 1e-12})
+    return min(float(d[i, j]), float(r.fun))
+
+
+def _capsules(arm_name, q, T_obj_base):
+    """Per configuration, the links' (start, end, radius) in the object frame (mrjax FK + published radii)."""
+    import jax
+    import jax.numpy as jnp
+
+    from mrjax.kinematics._dh import ARMS
+    from mrjax.kinematics._fk import chain_single
+
+    arm = mk.load_arm(arm_name)
+    _, p_ee, _, pj = jax.vmap(lambda qk: chain_single(arm, qk))(jnp.asarray(q))
+    pts = np.concatenate([np.asarray(pj), np.asarray(p_ee)[:, None]], axis=1)
+    pts = pts @ T_obj_base[:3, :3].T + T_obj_base[:3, 3]
+    return [[(pk[i], pk[i + 1], r) for i, r in enumerate(ARMS[arm_name].radius)] for pk in pts]
+
+
+def test_arms_collide_match_capsule_capsule_geometry():
+    """Two arms facing each other 0.6 m apart: MuJoCo C's verdict on each pair of configurations equals the
+    exact capsule-capsule distances of their links (every link), away from the 2 mm boundary; unsolved (NaN)
+    configurations collide with nothing."""
+    from mrjax.coordination._reach import arms_collide
+
+    a, b = mk.load_arm("kuka_lwr4p"), mk.load_arm("jaco")
+    Ta = np.eye(4)
+    Ta[:3, 3] = [-0.3, 0, 0]
+    Tb = np.diag([-1.0, -1.0, 1.0, 1.0])  # turned by 180 degrees about z, at +0.3 m
+    Tb[:3, 3] = [0.3, 0, 0]
+    rng = np.random.default_rng(2)
+    qa = rng.uniform(np.asarray(a.q_min), np.asarray(a.q_max), size=(16, a.n_dof))
+    qb = rng.uniform(np.asarray(b.q_min), np.asarray(b.q_max), size=(16, b.n_dof))
+    qa[5] = np.nan
+    got = arms_collide(a, qa, Ta, b, qb, Tb)
+    assert got.shape == (16, 16) and not got[5].any()
+    ca, cb = _capsules("kuka_lwr4p", np.nan_to_num(qa), Ta), _capsules("jaco", qb, Tb)
+    n_checked = 0
+    for i in range(16):
+        if i == 5:
+            continue
+        for j in range(16):
+            gaps = [_segment_segment_distance(p0, p1, s0, s1, refine_below=r + t + 0.02) - r - t
+                    for p0, p1, r in ca[i] for s0, s1, t in cb[j]]
+            if np.min(np.abs(gaps)) < 2e-3:
+                continue
+            n_checked += 1
+            assert got[i, j] == bool(np.min(gaps) < 0), (i, j)
+    assert n_checked > 200 and 0 < got.sum() < got.size - 16
+    with pytest.raises(InputError, match="q_b"):
+        arms_collide(a, qa, Ta, b, qb[:, :3], Tb)
+    with pytest.raises(InputError, match="T_obj_base_b"):
+        arms_collide(a, qa, Ta, b, qb, np.eye(3))

@@ -19,12 +19,16 @@ table's D6 ends at the hand). Turning the object by ``yaw`` is the same as turni
 the object's vertical axis. A grasp counts as reachable when an IK solution leaves the arm's links (all but the
 hand's mount) clear of the object's convex parts and the floor (``arm_collisions=True``, the default:
 :func:`mrjax.coordination._reach.arm_collisions`, MuJoCo C), as the dissertation filtered "unreachable or
-colliding grasps". Not checked: the two arms against each other, and the path to the grasp (the dissertation
-planned collision-free paths with an RRT; mrjax does not plan arm paths).
+colliding grasps", and a pair of grasps counts as colliding when the two arms' links intersect at their IK
+solutions (:func:`mrjax.coordination._reach.arms_collide`, ORed into the tables' hand-hand collisions). The IK
+solution of a grasp is the first collision-free one of the restarts; another solution could avoid an arm-arm
+collision that this one has. Not checked: the path to the grasp (the dissertation planned collision-free paths
+with an RRT; mrjax does not plan arm paths).
 """
 
 from __future__ import annotations
 
+import dataclasses
 from typing import Sequence
 
 import numpy as np
@@ -72,18 +76,49 @@ def _mounts(hands) -> tuple[list, list]:
     return arms, mounts
 
 
+def _reach(obj, hands, grasps, yaw_deg, base_distance, arm_collisions):
+    """Per robot: the filtered GraspSet, its reachable mask and the IK solutions, and the bases and arms."""
+    import jax.numpy as jnp
+
+    from mrjax.coordination._reach import grasp_reachability
+
+    arms, mounts = _mounts(hands)
+    bases = base_poses(obj, len(hands), base_distance=base_distance, yaw=np.radians(yaw_deg))
+    sets, masks, qs = [], [], []
+    for g, a, T, m in zip(grasps, arms, bases, mounts):
+        reach, q = grasp_reachability(g, a, T, T_ee_palm=m, obj=obj if arm_collisions else None)
+        sets.append(dataclasses.replace(g, ok=jnp.asarray(np.asarray(g.ok, dtype=bool) & reach)))
+        masks.append(reach)
+        qs.append(q)
+    return sets, masks, qs, arms, bases
+
+
 def reachable_sets(obj, hands: Sequence[str], grasps: Sequence, *, yaw_deg: float = 0.0,
                    base_distance: float = 0.65, arm_collisions: bool = True) -> tuple[list, list[int]]:
     """The grasp sets with ``ok`` False where the robot's arm cannot reach the grasp (with ``arm_collisions``:
     without its links hitting the object or the floor), for the object turned by ``yaw_deg``, and the reachable
     count per robot (the set-up of :func:`constraints_experiment`)."""
-    from mrjax.coordination._reach import reachable_grasps
+    sets, masks, _, _, _ = _reach(obj, list(hands), grasps, yaw_deg, base_distance, arm_collisions)
+    return sets, [int(r.sum()) for r in masks]
 
-    arms, mounts = _mounts(hands)
-    bases = base_poses(obj, len(hands), base_distance=base_distance, yaw=np.radians(yaw_deg))
-    out = [reachable_grasps(g, a, T, T_ee_palm=m, obj=obj if arm_collisions else None)
-           for g, a, T, m in zip(grasps, arms, bases, mounts)]
-    return [s for s, _ in out], [int(r.sum()) for _, r in out]
+
+def arm_pair_collisions(obj, hands: Sequence[str], grasps: Sequence, *, yaw_deg: float = 0.0,
+                        base_distance: float = 0.65, arm_collisions: bool = True):
+    """:func:`reachable_sets` with the arms' link collisions between robots: ``(sets, counts, extra)``, where
+    ``extra[(i, j)]`` (``(G_i, G_j)`` bool) marks the grasp pairs whose arm configurations intersect
+    (:func:`mrjax.coordination._reach.arms_collide`; for :func:`mrjax.coordination.quality_tables`'
+    ``extra_collisions``). Without ``arm_collisions`` no pair is marked."""
+    import itertools
+
+    from mrjax.coordination._reach import arms_collide
+
+    hands = list(hands)
+    sets, masks, qs, arms, bases = _reach(obj, hands, grasps, yaw_deg, base_distance, arm_collisions)
+    extra = {}
+    if arm_collisions:
+        for i, j in itertools.combinations(range(len(hands)), 2):
+            extra[(i, j)] = arms_collide(arms[i], qs[i], bases[i], arms[j], qs[j], bases[j])
+    return sets, [int(r.sum()) for r in masks], extra
 
 
 def constraints_experiment(obj: str = "table_1.9kg", hands: Sequence[str] = ("barrett", "jaco"),
@@ -101,7 +136,8 @@ def constraints_experiment(obj: str = "table_1.9kg", hands: Sequence[str] = ("ba
         base_distance: [m] from the object's vertical axis to each arm's base.
         min_reachable: a pose counts when every robot reaches at least this many closed grasps (2).
         arm_collisions: a grasp counts as reachable only with an IK solution whose arm links clear the object
-            and the floor (:func:`mrjax.coordination._reach.arm_collisions`); False: reachability alone.
+            and the floor (:func:`mrjax.coordination._reach.arm_collisions`), and a pair of grasps whose arms'
+            links intersect is a collision (:func:`arm_pair_collisions`); False: reachability alone.
         tables_fn: a :class:`PipelineTables` (default: MuJoCo C closing).
         out: folder for ``constraints_experiment/results.json`` and ``table.md``, or None.
 
@@ -127,11 +163,12 @@ def constraints_experiment(obj: str = "table_1.9kg", hands: Sequence[str] = ("ba
     poses = []
     for k in range(int(n_poses)):
         yaw_deg = 360.0 * k / n_poses
-        filtered, counts = reachable_sets(o, hands, grasps, yaw_deg=yaw_deg, base_distance=base_distance,
-                                          arm_collisions=arm_collisions)
-        entry = {"yaw_deg": yaw_deg, "reachable": counts, "kept": min(counts) >= min_reachable, "top": {}}
+        filtered, counts, extra = arm_pair_collisions(o, hands, grasps, yaw_deg=yaw_deg,
+                                                      base_distance=base_distance, arm_collisions=arm_collisions)
+        entry = {"yaw_deg": yaw_deg, "reachable": counts, "kept": min(counts) >= min_reachable, "top": {},
+                 "arm_pair_collisions": int(sum(int(e.sum()) for e in extra.values()))}
         if entry["kept"]:
-            tables = quality_tables(filtered, "epsilon", hands=hand_models, obj=o)
+            tables = quality_tables(filtered, "epsilon", hands=hand_models, obj=o, extra_collisions=extra)
             true = np.asarray(tables.true)
             for a in approaches:
                 entry["top"][a] = [float(true[tuple(c)]) for c in plan_top(a, tables, top, ps=ps)]
@@ -153,9 +190,10 @@ def constraints_experiment(obj: str = "table_1.9kg", hands: Sequence[str] = ("ba
              "|---|" + "---|" * top]
     for a in approaches:
         lines.append(f"| {a} | " + " | ".join(fmt(v) for v in average[a]) + " |")
-    lines += ["", "| pose (yaw) | reachable grasps per robot | kept |", "|---|---|---|"]
+    lines += ["", "| pose (yaw) | reachable grasps per robot | grasp pairs with colliding arms | kept |", "|---|---|---|---|"]
     for p in poses:
-        lines.append(f"| {p['yaw_deg']:.0f}° | {p['reachable']} | {'yes' if p['kept'] else 'no'} |")
+        lines.append(f"| {p['yaw_deg']:.0f}° | {p['reachable']} | {p['arm_pair_collisions']} | "
+                     f"{'yes' if p['kept'] else 'no'} |")
     md = "\n".join(lines) + "\n"
     result = {"object": _model_name(obj), "hands": hands, "arms": [MOUNTS[h][0] for h in hands],
               "n_hypotheses": int(n_hypotheses), "ps": float(ps), "base_distance": float(base_distance),

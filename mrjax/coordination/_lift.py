@@ -84,7 +84,8 @@ def lift_experiment(obj: str = "table_1.9kg", hands: Sequence[str] = ("barrett",
         config: :class:`mrjax.sim.LiftConfig`.
         reachable: keep only the grasps the robots' arms reach (:mod:`mrjax.coordination._constraints`'
             set-up: each hand on its arm, bases ``base_distance`` from the object, opposite each other; an IK
-            solution must leave the arm's links clear of the object and the floor), as the
+            solution must leave the arm's links clear of the object and the floor, and grasp pairs whose arms
+            intersect are collisions), as the
             dissertation executed its grasps "for a single pose with good reachability"; the object pose is
             ``yaw_deg`` or, when None, the one of 8 (45 degrees apart) where the fewest reachable grasps of any
             robot is largest.
@@ -113,16 +114,17 @@ def lift_experiment(obj: str = "table_1.9kg", hands: Sequence[str] = ("barrett",
     o = tf.object(obj)
     pose = None
     if reachable:
-        from mrjax.coordination._constraints import reachable_sets
+        from mrjax.coordination._constraints import arm_pair_collisions
         from mrjax.coordination._tables import quality_tables
 
         yaws = [float(yaw_deg)] if yaw_deg is not None else [45.0 * k for k in range(8)]
-        options = [(y, reachable_sets(o, hands, grasps, yaw_deg=y, base_distance=base_distance,
-                                      arm_collisions=arm_collisions)) for y in yaws]
-        y, (grasps, counts) = max(options, key=lambda t: min(t[1][1]))
+        options = [(y, arm_pair_collisions(o, hands, grasps, yaw_deg=y, base_distance=base_distance,
+                                           arm_collisions=arm_collisions)) for y in yaws]
+        y, (grasps, counts, extra) = max(options, key=lambda t: min(t[1][1]))
         pose = {"yaw_deg": y, "reachable": counts, "base_distance": float(base_distance),
-                "arm_collisions": bool(arm_collisions)}
-        tables = quality_tables(grasps, "epsilon", hands=hand_models, obj=o)
+                "arm_collisions": bool(arm_collisions),
+                "arm_pair_collisions": int(sum(int(e.sum()) for e in extra.values()))}
+        tables = quality_tables(grasps, "epsilon", hands=hand_models, obj=o, extra_collisions=extra)
     else:
         tables = tf(obj, hands, n_hypotheses)
     true = np.asarray(tables.true)

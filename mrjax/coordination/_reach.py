@@ -202,3 +202,80 @@ def arm_collisions(arm, q, T_obj_base, obj, *, floor: bool = True, clearance: fl
         mujoco.mj_collision(m, d)
         out[k] = bool(d.ncon) and bool(np.any(d.contact.dist[: d.ncon] < clearance))
     return out[0] if single else out
+
+
+def _arm_bodies(arm, prefix: str, T_world_base: np.ndarray, contype: int, conaffinity: int):
+    """(the arm's <default> children, its base <body> placed at ``T_world_base``), every name prefixed."""
+    import copy
+    import xml.etree.ElementTree as ET
+
+    from mrjax.kinematics._dh import DATA_ARMS
+    from mrjax.sim._scene import _fmt, _mat_to_quat
+
+    path = DATA_ARMS / f"{arm.name}.xml"
+    if not path.exists():
+        raise InputError(f"arm: expected an arm of data/arms/ (its MJCF gives the link geometry), got {arm.name!r}")
+    root = ET.parse(path).getroot()
+    base = copy.deepcopy(root.find("worldbody").find("body"))
+    for el in base.iter():
+        if "name" in el.attrib:
+            el.set("name", prefix + el.get("name"))
+        if el.tag == "geom":
+            el.set("contype", str(contype))
+            el.set("conaffinity", str(conaffinity))
+            el.set("type", el.get("type", "capsule"))
+    base.set("pos", _fmt(T_world_base[:3, 3]))
+    base.set("quat", _fmt(_mat_to_quat(T_world_base[:3, :3])))
+    return copy.deepcopy(root.find("default")), base
+
+
+def arms_collide(arm_a, q_a, T_obj_base_a, arm_b, q_b, T_obj_base_b) -> np.ndarray:
+    """Which pairs of configurations of two arms make their links intersect: ``(K_a, K_b)`` bool.
+
+    Both arms (every link, the hands' mounts included; the hands themselves are
+    :func:`mrjax.sim.hand_collisions`' business) in the object frame at their bases ``T_obj_base_*``; MuJoCo C's
+    collision detection on each pair of configurations, only links of different arms collided. A row or column of
+    non-finite angles (no IK solution) collides with nothing.
+
+    Args:
+        arm_a, arm_b: :class:`mrjax.kinematics.Arm` of ``data/arms/``.
+        q_a, q_b: ``(K_a, n_a)``, ``(K_b, n_b)`` joint angles (NaN rows allowed).
+        T_obj_base_a, T_obj_base_b: ``(4, 4)`` the bases in the object frame.
+
+    Raises:
+        InputError: bad shapes or transforms, or an arm without an MJCF in ``data/arms/``.
+    """
+    import xml.etree.ElementTree as ET
+
+    import mujoco
+
+    qs = []
+    for name, arm, q in (("q_a", arm_a, q_a), ("q_b", arm_b, q_b)):
+        q = np.asarray(q, dtype=float)
+        if q.ndim != 2 or q.shape[1] != arm.n_dof:
+            raise InputError(f"{name}: expected shape (K, {arm.n_dof}), got {q.shape}")
+        qs.append(q)
+    Ta, Tb = _as_T(T_obj_base_a, "T_obj_base_a"), _as_T(T_obj_base_b, "T_obj_base_b")
+    root = ET.Element("mujoco", model="two_arms")
+    ET.SubElement(root, "compiler", angle="radian", autolimits="true")
+    top = ET.SubElement(root, "default")
+    wb = ET.SubElement(root, "worldbody")
+    for prefix, arm, T, ct, ca in (("a_", arm_a, Ta, 1, 0), ("b_", arm_b, Tb, 0, 1)):
+        default, base = _arm_bodies(arm, prefix, T, ct, ca)
+        sub = ET.SubElement(top, "default", attrib={"class": prefix + "arm"})
+        sub.extend(list(default))
+        base.set("childclass", prefix + "arm")
+        wb.append(base)
+    m = mujoco.MjModel.from_xml_string(ET.tostring(root, encoding="unicode"))
+    d = mujoco.MjData(m)
+    na = arm_a.n_dof
+    fin = [np.all(np.isfinite(q), axis=1) for q in qs]
+    out = np.zeros((len(qs[0]), len(qs[1])), dtype=bool)
+    for i in np.nonzero(fin[0])[0]:
+        d.qpos[:na] = qs[0][i]
+        for j in np.nonzero(fin[1])[0]:
+            d.qpos[na:] = qs[1][j]
+            mujoco.mj_kinematics(m, d)
+            mujoco.mj_collision(m, d)
+            out[i, j] = bool(d.ncon) and bool(np.any(d.contact.dist[: d.ncon] < 0))
+    return out

@@ -372,6 +372,7 @@ def quality_tables(
     obj=None,
     n_edges: int = 8,
     torque_scale="combined",
+    extra_collisions=None,
 ) -> CoordinationTables:
     """Coordination tables from the grasp pipeline's GraspSets (Ch. 4.3, 5.1).
 
@@ -395,6 +396,9 @@ def quality_tables(
         obj: the object (passed to ``hand_collisions``).
         n_edges: friction-cone edges per contact.
         torque_scale: see ``mrjax.quality.tuple_table``.
+        extra_collisions: optional ``{(i, j): (G_i, G_j) bool}`` (i < j) of further pairwise collisions of the
+            real embodiments, ORed into the hand-hand ones (e.g. the arms' links,
+            :func:`mrjax.coordination._reach.arms_collide`); the robots' own models do not see them.
 
     Returns:
         CoordinationTables with ``source="pipeline"``.
@@ -461,6 +465,14 @@ def quality_tables(
         (i, j): np.asarray(hand_collisions(hands[i], gs[i], hands[j], gs[j], obj))
         for i, j in itertools.combinations(range(n), 2)
     }
+    for key, extra in dict(extra_collisions or {}).items():
+        if key not in coll:
+            raise InputError(f"extra_collisions: expected keys (i, j) with 0 <= i < j < {n}, got {key!r}")
+        e = np.asarray(extra)
+        if e.shape != coll[key].shape or e.dtype != bool:
+            raise InputError(f"extra_collisions[{key}]: expected a bool array of shape {coll[key].shape}, "
+                             f"got {e.dtype} {e.shape}")
+        coll[key] = coll[key] | e
     return tables_from_arrays(
         single=single,
         own=own,
