@@ -28,7 +28,6 @@ with an RRT; mrjax does not plan arm paths).
 
 from __future__ import annotations
 
-import dataclasses
 from typing import Sequence
 
 import numpy as np
@@ -78,19 +77,32 @@ def _mounts(hands) -> tuple[list, list]:
 
 def _reach(obj, hands, grasps, yaw_deg, base_distance, arm_collisions):
     """Per robot: the filtered GraspSet, its reachable mask and the IK solutions, and the bases and arms."""
-    import jax.numpy as jnp
-
-    from mrjax.coordination._reach import grasp_reachability
+    from mrjax.coordination._reach import _mark_unreachable, grasp_reachability
 
     arms, mounts = _mounts(hands)
     bases = base_poses(obj, len(hands), base_distance=base_distance, yaw=np.radians(yaw_deg))
     sets, masks, qs = [], [], []
     for g, a, T, m in zip(grasps, arms, bases, mounts):
         reach, q = grasp_reachability(g, a, T, T_ee_palm=m, obj=obj if arm_collisions else None)
-        sets.append(dataclasses.replace(g, ok=jnp.asarray(np.asarray(g.ok, dtype=bool) & reach)))
+        sets.append(_mark_unreachable(g, reach))
         masks.append(reach)
         qs.append(q)
     return sets, masks, qs, arms, bases
+
+
+def _arm_pairs(arms, qs, bases) -> dict:
+    """``{(i, j): (G_i, G_j) bool}``: the grasp pairs whose arms' links intersect at their IK solutions ``qs``."""
+    import itertools
+
+    from mrjax.coordination._reach import arms_collide
+
+    return {(i, j): arms_collide(arms[i], qs[i], bases[i], arms[j], qs[j], bases[j])
+            for i, j in itertools.combinations(range(len(arms)), 2)}
+
+
+def _pair_count(extra: dict) -> int:
+    """How many grasp pairs ``extra`` marks, over all robot pairs."""
+    return int(sum(int(e.sum()) for e in extra.values()))
 
 
 def reachable_sets(obj, hands: Sequence[str], grasps: Sequence, *, yaw_deg: float = 0.0,
@@ -108,16 +120,8 @@ def arm_pair_collisions(obj, hands: Sequence[str], grasps: Sequence, *, yaw_deg:
     ``extra[(i, j)]`` (``(G_i, G_j)`` bool) marks the grasp pairs whose arm configurations intersect
     (:func:`mrjax.coordination._reach.arms_collide`; for :func:`mrjax.coordination.quality_tables`'
     ``extra_collisions``). Without ``arm_collisions`` no pair is marked."""
-    import itertools
-
-    from mrjax.coordination._reach import arms_collide
-
-    hands = list(hands)
-    sets, masks, qs, arms, bases = _reach(obj, hands, grasps, yaw_deg, base_distance, arm_collisions)
-    extra = {}
-    if arm_collisions:
-        for i, j in itertools.combinations(range(len(hands)), 2):
-            extra[(i, j)] = arms_collide(arms[i], qs[i], bases[i], arms[j], qs[j], bases[j])
+    sets, masks, qs, arms, bases = _reach(obj, list(hands), grasps, yaw_deg, base_distance, arm_collisions)
+    extra = _arm_pairs(arms, qs, bases) if arm_collisions else {}
     return sets, [int(r.sum()) for r in masks], extra
 
 
@@ -166,7 +170,7 @@ def constraints_experiment(obj: str = "table_1.9kg", hands: Sequence[str] = ("ba
         filtered, counts, extra = arm_pair_collisions(o, hands, grasps, yaw_deg=yaw_deg,
                                                       base_distance=base_distance, arm_collisions=arm_collisions)
         entry = {"yaw_deg": yaw_deg, "reachable": counts, "kept": min(counts) >= min_reachable, "top": {},
-                 "arm_pair_collisions": int(sum(int(e.sum()) for e in extra.values()))}
+                 "arm_pair_collisions": _pair_count(extra)}
         if entry["kept"]:
             tables = quality_tables(filtered, "epsilon", hands=hand_models, obj=o, extra_collisions=extra)
             true = np.asarray(tables.true)

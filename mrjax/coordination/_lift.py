@@ -90,7 +90,7 @@ def lift_experiment(obj: str = "table_1.9kg", hands: Sequence[str] = ("barrett",
             ``yaw_deg`` or, when None, the one of 8 (45 degrees apart) where the fewest reachable grasps of any
             robot is largest.
         arm_collisions: with ``reachable``, an IK solution must leave the arm's links clear of the object and
-            the floor (False: reachability alone).
+            the floor, and grasp pairs whose arms intersect are collisions (False: reachability alone).
         tables_fn: a :class:`mrjax.coordination._pipeline.PipelineTables` (default: MuJoCo C closing).
         out: folder for ``lift_experiment/results.json`` and ``table.md`` (written atomically), or None.
 
@@ -114,16 +114,17 @@ def lift_experiment(obj: str = "table_1.9kg", hands: Sequence[str] = ("barrett",
     o = tf.object(obj)
     pose = None
     if reachable:
-        from mrjax.coordination._constraints import arm_pair_collisions
+        from mrjax.coordination._constraints import _arm_pairs, _pair_count, _reach
         from mrjax.coordination._tables import quality_tables
 
         yaws = [float(yaw_deg)] if yaw_deg is not None else [45.0 * k for k in range(8)]
-        options = [(y, arm_pair_collisions(o, hands, grasps, yaw_deg=y, base_distance=base_distance,
-                                           arm_collisions=arm_collisions)) for y in yaws]
-        y, (grasps, counts, extra) = max(options, key=lambda t: min(t[1][1]))
+        options = [(y, _reach(o, hands, grasps, y, base_distance, arm_collisions)) for y in yaws]
+        # the pose where the fewest reachable grasps of any robot is largest; the arms' pairs only there
+        y, (grasps, masks, qs, arms, bases) = max(options, key=lambda t: min(int(r.sum()) for r in t[1][1]))
+        counts = [int(r.sum()) for r in masks]
+        extra = _arm_pairs(arms, qs, bases) if arm_collisions else {}
         pose = {"yaw_deg": y, "reachable": counts, "base_distance": float(base_distance),
-                "arm_collisions": bool(arm_collisions),
-                "arm_pair_collisions": int(sum(int(e.sum()) for e in extra.values()))}
+                "arm_collisions": bool(arm_collisions), "arm_pair_collisions": _pair_count(extra)}
         tables = quality_tables(grasps, "epsilon", hands=hand_models, obj=o, extra_collisions=extra)
     else:
         tables = tf(obj, hands, n_hypotheses)

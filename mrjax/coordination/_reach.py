@@ -109,10 +109,36 @@ def reachable_grasps(grasps, arm, T_obj_base, **kwargs):
     Returns:
         ``(GraspSet, reachable (G,) bool)``.
     """
+    reach, _ = grasp_reachability(grasps, arm, T_obj_base, **kwargs)
+    return _mark_unreachable(grasps, reach), reach
+
+
+def _mark_unreachable(grasps, reach):
+    """``grasps`` with ``ok`` False where ``reach`` ((G,) bool) is False."""
     import jax.numpy as jnp
 
-    reach, _ = grasp_reachability(grasps, arm, T_obj_base, **kwargs)
-    return dataclasses.replace(grasps, ok=jnp.asarray(np.asarray(grasps.ok, dtype=bool) & reach)), reach
+    return dataclasses.replace(grasps, ok=jnp.asarray(np.asarray(grasps.ok, dtype=bool) & reach))
+
+
+def _arm_mjcf(arm):
+    """The parsed MJCF root of ``arm``'s model in ``data/arms/`` (its links' collision geometry)."""
+    import xml.etree.ElementTree as ET
+
+    from mrjax.kinematics._dh import DATA_ARMS
+
+    path = DATA_ARMS / f"{arm.name}.xml"
+    if not path.exists():
+        raise InputError(f"arm: expected an arm of data/arms/ (its MJCF gives the link geometry), got {arm.name!r}")
+    return ET.parse(path).getroot()
+
+
+def _in_contact(m, d, below: float) -> bool:
+    """MuJoCo C kinematics and collision detection at ``d.qpos``: a contact closer than ``below``?"""
+    import mujoco
+
+    mujoco.mj_kinematics(m, d)
+    mujoco.mj_collision(m, d)
+    return bool(d.ncon) and bool(np.any(d.contact.dist[: d.ncon] < below))
 
 
 def _arm_scene_xml(arm, obj, T_obj_base, *, floor: bool, clearance: float) -> str:
@@ -124,13 +150,9 @@ def _arm_scene_xml(arm, obj, T_obj_base, *, floor: bool, clearance: float) -> st
     """
     import xml.etree.ElementTree as ET
 
-    from mrjax.kinematics._dh import DATA_ARMS
     from mrjax.sim._scene import _fmt, _mat_to_quat, object_elements
 
-    path = DATA_ARMS / f"{arm.name}.xml"
-    if not path.exists():
-        raise InputError(f"arm: expected an arm of data/arms/ (its MJCF gives the link geometry), got {arm.name!r}")
-    root = ET.parse(path).getroot()
+    root = _arm_mjcf(arm)
     for g in root.iter("geom"):
         g.set("contype", "1")
         g.set("conaffinity", "0")
@@ -198,24 +220,17 @@ def arm_collisions(arm, q, T_obj_base, obj, *, floor: bool = True, clearance: fl
     out = np.zeros(len(q), dtype=bool)
     for k, qk in enumerate(q):
         d.qpos[: arm.n_dof] = qk
-        mujoco.mj_kinematics(m, d)
-        mujoco.mj_collision(m, d)
-        out[k] = bool(d.ncon) and bool(np.any(d.contact.dist[: d.ncon] < clearance))
+        out[k] = _in_contact(m, d, clearance)
     return out[0] if single else out
 
 
 def _arm_bodies(arm, prefix: str, T_world_base: np.ndarray, contype: int, conaffinity: int):
     """(the arm's <default> children, its base <body> placed at ``T_world_base``), every name prefixed."""
     import copy
-    import xml.etree.ElementTree as ET
 
-    from mrjax.kinematics._dh import DATA_ARMS
     from mrjax.sim._scene import _fmt, _mat_to_quat
 
-    path = DATA_ARMS / f"{arm.name}.xml"
-    if not path.exists():
-        raise InputError(f"arm: expected an arm of data/arms/ (its MJCF gives the link geometry), got {arm.name!r}")
-    root = ET.parse(path).getroot()
+    root = _arm_mjcf(arm)
     base = copy.deepcopy(root.find("worldbody").find("body"))
     for el in base.iter():
         if "name" in el.attrib:
@@ -275,7 +290,5 @@ def arms_collide(arm_a, q_a, T_obj_base_a, arm_b, q_b, T_obj_base_b) -> np.ndarr
         d.qpos[:na] = qs[0][i]
         for j in np.nonzero(fin[1])[0]:
             d.qpos[na:] = qs[1][j]
-            mujoco.mj_kinematics(m, d)
-            mujoco.mj_collision(m, d)
-            out[i, j] = bool(d.ncon) and bool(np.any(d.contact.dist[: d.ncon] < 0))
+            out[i, j] = _in_contact(m, d, 0.0)
     return out
