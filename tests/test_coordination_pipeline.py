@@ -230,21 +230,27 @@ def test_constraints_experiment_filters_unreachable_grasps(provider, tmp_path):
     from mrjax.coordination._constraints import reachable_sets
 
     gs = [provider.grasps("household5", h, N) for h in ("barrett", "jaco")]
+    assert saved["paths"] is True
     for p in res["poses"]:
         sets_c, counts_c = reachable_sets(obj, ["barrett", "jaco"], gs, yaw_deg=p["yaw_deg"])
+        sets_n, _ = reachable_sets(obj, ["barrett", "jaco"], gs, yaw_deg=p["yaw_deg"], paths=False)
         sets_p, counts_p = reachable_sets(obj, ["barrett", "jaco"], gs, yaw_deg=p["yaw_deg"], arm_collisions=False)
         assert counts_c == p["reachable"]
-        for a, b in zip(sets_c, sets_p):
-            assert np.all(np.asarray(a.ok) <= np.asarray(b.ok))
-        # the pairs whose arms intersect: those of arms_collide on the reachable grasps' IK solutions
+        for a, n, b in zip(sets_c, sets_n, sets_p):  # paths within collision-free within reachable
+            assert np.all(np.asarray(a.ok) <= np.asarray(n.ok)) and np.all(np.asarray(n.ok) <= np.asarray(b.ok))
+        # the pairs whose arms intersect: those of arms_collide on the reachable grasps' IK solutions, or whose
+        # second arm's approach path passes through the first arm
         from mrjax.coordination._constraints import _reach, arm_pair_collisions
-        from mrjax.coordination._reach import arms_collide
+        from mrjax.coordination._reach import arms_collide, path_collisions
 
         _, counts_x, extra = arm_pair_collisions(obj, ["barrett", "jaco"], gs, yaw_deg=p["yaw_deg"])
-        _, masks, qs, arms, bases = _reach(obj, ["barrett", "jaco"], gs, p["yaw_deg"], 0.65, True)
+        _, masks, qs, arms, bases, aps = _reach(obj, ["barrett", "jaco"], gs, p["yaw_deg"], 0.65, True, True)
         assert counts_x == counts_c and p["arm_pair_collisions"] == int(extra[(0, 1)].sum())
-        np.testing.assert_array_equal(extra[(0, 1)], arms_collide(arms[0], qs[0], bases[0], arms[1], qs[1], bases[1]))
+        at_grasp = arms_collide(arms[0], qs[0], bases[0], arms[1], qs[1], bases[1])
+        np.testing.assert_array_equal(
+            extra[(0, 1)], at_grasp | path_collisions(arms[0], qs[0], bases[0], arms[1], aps[1].paths, bases[1]))
         assert not extra[(0, 1)][~masks[0]].any() and not extra[(0, 1)][:, ~masks[1]].any()
+        np.testing.assert_array_equal(masks[1], aps[1].ok & np.asarray(sets_n[1].ok))
     with pytest.raises(InputError, match="hands"):
         constraints_experiment("household5", ["barrett", "shadow"], N, tables_fn=provider)
 

@@ -274,3 +274,105 @@ def test_arms_collide_match_capsule_capsule_geometry():
         arms_collide(a, qa, Ta, b, qb[:, :3], Tb)
     with pytest.raises(InputError, match="T_obj_base_b"):
         arms_collide(a, qa, Ta, b, qb, np.eye(3))
+
+
+def _box_obj(h, centre_xy=(0.0, 0.0)):
+    import trimesh
+    from types import SimpleNamespace
+
+    box = trimesh.creation.box(extents=2 * np.asarray(h))
+    box.apply_translation([centre_xy[0], centre_xy[1], h[2]])  # on the floor z = 0 of the object frame
+    return SimpleNamespace(mesh=box, collision_meshes=[box])
+
+
+def test_approach_paths_clear_the_box_by_capsule_geometry():
+    """RRT-Connect paths of a Jaco from its home to grasps around a box: each path starts at home and ends at the
+    grasp's configuration; every configuration the planner checked (the path at its resolution) leaves every link
+    (the mount included) clear of the box and floor by the exact capsule-box distances, at most the last approach
+    steps excepted for the mount; the final approach moves the palm along the hand's approach axis to the grasp."""
+    import jax.numpy as jnp
+
+    from mrjax.coordination._reach import HOME, approach_paths
+    from mrjax.planning import interpolate
+
+    arm = mk.load_arm("jaco")
+    h = np.array([0.08, 0.08, 0.15])
+    obj = _box_obj(h)
+    T_obj_base = np.eye(4)
+    T_obj_base[:3, 3] = [-0.45, 0.0, 0.0]
+    centre = np.array([0.45, 0.0, h[2]])
+    # grasps: palm poses of random configurations that are clear of the box (MuJoCo C FK), approach axis +z
+    rng = np.random.default_rng(7)
+    lo, hi = np.asarray(arm.q_min), np.asarray(arm.q_max)
+    qs = rng.uniform(np.maximum(lo, -2.5), np.minimum(hi, 2.5), size=(40, arm.n_dof))
+    T = np.stack([T_obj_base @ _mj_site_pose("jaco", q) for q in qs])
+    gs = _grasp_set(T)
+    reach, q_g = mco.grasp_reachability(gs, arm, T_obj_base, restarts=16, obj=obj)
+    ap = approach_paths(gs, arm, q_g, T_obj_base, obj, approach=[0, 0, 1.0], standoff=0.06, clearance=0.01,
+                        seed=1)
+    assert ap.ok.sum() >= 5 and not ap.ok[~reach].any()
+    assert set(ap.reason) <= {"ok", "no grasp solution", "pre-grasp unreachable", "pre-grasp in collision",
+                              "final approach in collision", "no path"}
+    substeps = 4
+    for g in np.nonzero(ap.ok)[0]:
+        p = ap.paths[g]
+        np.testing.assert_allclose(p[0], HOME["jaco"])
+        np.testing.assert_array_equal(p[-1], q_g[g])
+        rrt = p[: len(p) - substeps]  # home .. pre-grasp: every link clear by the planning clearance
+        np.testing.assert_allclose(rrt[-1], ap.q_pre[g])
+        pts = np.concatenate([interpolate(a, b, 0.05) for a, b in zip(rrt[:-1], rrt[1:])]) if len(rrt) > 1 else rrt
+        for gaps, lows in _link_gaps("jaco", pts, centre, h):
+            assert np.all(gaps > 0.01 - 2e-3) and np.all(lows[1:] > 0.01 - 2e-3)
+        # the final approach: the palm on the line from the pre-grasp pose to the grasp pose, 1.5 cm per step
+        for k, qk in enumerate(p[len(p) - substeps - 1:][::-1]):
+            Tk = T_obj_base @ np.asarray(mk.forward_kinematics(arm, jnp.asarray(qk)))
+            np.testing.assert_allclose(Tk[:3, 3], T[g][:3, 3] - 0.06 * k / substeps * T[g][:3, 2], atol=2e-3)
+    # errors: a home inside the box, bad arguments
+    with pytest.raises(InputError, match="q_home"):
+        T_in = np.eye(4)
+        T_in[:3, 3] = [-0.05, 0.0, 0.0]  # the arm's base inside the box: its first link collides
+        approach_paths(gs, arm, q_g, T_in, obj, approach=[0, 0, 1.0])
+    with pytest.raises(InputError, match="q_grasp"):
+        approach_paths(gs, arm, q_g[:3], T_obj_base, obj, approach=[0, 0, 1.0])
+    with pytest.raises(InputError, match="approach"):
+        approach_paths(gs, arm, q_g, T_obj_base, obj, approach=[0, 0, 0.0])
+    with pytest.raises(InputError, match="standoff"):
+        approach_paths(gs, arm, q_g, T_obj_base, obj, approach=[0, 0, 1.0], standoff=0.0)
+
+
+def test_path_collisions_mark_paths_through_the_other_arm():
+    """A Jaco's path swept through the space of a KUKA arm standing at two configurations: a pair is marked
+    exactly when a configuration of the path, at the check resolution, makes the links intersect (the capsule
+    distances of mrjax FK as the reference); a missing path marks nothing."""
+    from mrjax.coordination._reach import path_collisions
+    from mrjax.planning import interpolate
+
+    a, b = mk.load_arm("kuka_lwr4p"), mk.load_arm("jaco")
+    Ta = np.eye(4)
+    Ta[:3, 3] = [-0.3, 0, 0]
+    Tb = np.diag([-1.0, -1.0, 1.0, 1.0])
+    Tb[:3, 3] = [0.3, 0, 0]
+    qa = np.zeros((2, 7))
+    qa[1, 1] = 1.2  # leaning towards the Jaco
+    home = np.array([0.0, np.pi / 2, -np.pi / 2, 0, 0, 0])
+    reach = home.copy()
+    reach[1] = 0.3  # the Jaco's upper arm lowered towards the KUKA
+    paths = [np.stack([home, home + [0.3, 0, 0, 0, 0, 0]]), None, np.stack([home, reach])]
+    got = path_collisions(a, qa, Ta, b, paths, Tb, resolution=0.05)
+    assert got.shape == (2, 3) and not got[:, 1].any()
+    ca = _capsules("kuka_lwr4p", qa, Ta)
+    decided = []
+    for j in (0, 2):
+        pts = interpolate(paths[j][0], paths[j][1], 0.05)
+        cb = _capsules("jaco", pts, Tb)
+        for i in range(2):
+            gaps = np.array([[_segment_segment_distance(p0, p1, s0, s1) - r - t for p0, p1, r in ca[i]
+                              for s0, s1, t in cb[k]] for k in range(len(pts))])
+            m = gaps.min(axis=1)  # per configuration of the path
+            if np.any(m < -2e-3):  # one clearly intersecting configuration marks the pair
+                assert got[i, j], (i, j)
+                decided.append(True)
+            elif np.all(m > 2e-3):
+                assert not got[i, j], (i, j)
+                decided.append(False)
+    assert True in decided and False in decided

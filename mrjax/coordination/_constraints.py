@@ -22,8 +22,13 @@ hand's mount) clear of the object's convex parts and the floor (``arm_collisions
 colliding grasps", and a pair of grasps counts as colliding when the two arms' links intersect at their IK
 solutions (:func:`mrjax.coordination._reach.arms_collide`, ORed into the tables' hand-hand collisions). The IK
 solution of a grasp is the first collision-free one of the restarts; another solution could avoid an arm-arm
-collision that this one has. Not checked: the path to the grasp (the dissertation planned collision-free paths
-with an RRT; mrjax does not plan arm paths).
+collision that this one has. With ``paths=True`` (the default), as the dissertation planned its motions with an RRT
+("Collision at the arm links and object were taken into account while planning motions"), a grasp also needs a
+collision-free path (:func:`mrjax.coordination.approach_paths`): from the arm's home (:data:`HOME`, arm up) by
+RRT-Connect to a pre-grasp pose 8 cm back along the hand's approach axis, every link clear (the hand's mount
+included), then straight along the approach axis to the grasp; the robots grasp in order, so a pair also collides
+when the second robot's path passes through the first robot's arm at its grasp. Not modelled: the hands' fingers
+on the path (only the arm links; the hand's mount link stands for the hand), the lift's closed-chain motion.
 """
 
 from __future__ import annotations
@@ -33,6 +38,7 @@ from typing import Sequence
 import numpy as np
 
 from mrjax._errors import InputError
+from mrjax.coordination._reach import HOME  # noqa: F401  (the arms' home, named in the docstring)
 
 #: arm and hand-mount offset [m] along the end-effector z axis, per hand
 MOUNTS = {"barrett": ("kuka_lwr4p", 0.084), "jaco": ("jaco", 0.0)}
@@ -75,29 +81,44 @@ def _mounts(hands) -> tuple[list, list]:
     return arms, mounts
 
 
-def _reach(obj, hands, grasps, yaw_deg, base_distance, arm_collisions):
-    """Per robot: the filtered GraspSet, its reachable mask and the IK solutions, and the bases and arms."""
-    from mrjax.coordination._reach import _mark_unreachable, grasp_reachability
+def _reach(obj, hands, grasps, yaw_deg, base_distance, arm_collisions, paths=False, seed=0):
+    """Per robot: the filtered GraspSet, its reachable mask and the IK solutions (NaN where unreachable), the
+    bases and arms, and (with ``paths`` and ``arm_collisions``) the approach paths (else None per robot)."""
+    from mrjax import models
+    from mrjax.coordination._reach import _mark_unreachable, approach_paths, grasp_reachability
 
     arms, mounts = _mounts(hands)
     bases = base_poses(obj, len(hands), base_distance=base_distance, yaw=np.radians(yaw_deg))
-    sets, masks, qs = [], [], []
-    for g, a, T, m in zip(grasps, arms, bases, mounts):
+    sets, masks, qs, aps = [], [], [], []
+    for h, g, a, T, m in zip(hands, grasps, arms, bases, mounts):
         reach, q = grasp_reachability(g, a, T, T_ee_palm=m, obj=obj if arm_collisions else None)
+        ap = None
+        if paths and arm_collisions:
+            ap = approach_paths(g, a, q, T, obj, approach=models.load_hand(h).approach_axis, T_ee_palm=m,
+                                seed=seed)
+            reach = reach & ap.ok
+            q = np.where(reach[:, None], q, np.nan)
         sets.append(_mark_unreachable(g, reach))
         masks.append(reach)
         qs.append(q)
-    return sets, masks, qs, arms, bases
+        aps.append(ap)
+    return sets, masks, qs, arms, bases, aps
 
 
-def _arm_pairs(arms, qs, bases) -> dict:
-    """``{(i, j): (G_i, G_j) bool}``: the grasp pairs whose arms' links intersect at their IK solutions ``qs``."""
+def _arm_pairs(arms, qs, bases, aps=None) -> dict:
+    """``{(i, j): (G_i, G_j) bool}``: the grasp pairs whose arms' links intersect at their IK solutions ``qs``
+    and, with approach paths ``aps``, those where robot j's path (j > i: the robots grasp in order) passes through
+    robot i's arm at its grasp."""
     import itertools
 
-    from mrjax.coordination._reach import arms_collide
+    from mrjax.coordination._reach import arms_collide, path_collisions
 
-    return {(i, j): arms_collide(arms[i], qs[i], bases[i], arms[j], qs[j], bases[j])
-            for i, j in itertools.combinations(range(len(arms)), 2)}
+    out = {}
+    for i, j in itertools.combinations(range(len(arms)), 2):
+        out[(i, j)] = arms_collide(arms[i], qs[i], bases[i], arms[j], qs[j], bases[j])
+        if aps is not None and aps[j] is not None:
+            out[(i, j)] |= path_collisions(arms[i], qs[i], bases[i], arms[j], aps[j].paths, bases[j])
+    return out
 
 
 def _pair_count(extra: dict) -> int:
@@ -106,29 +127,34 @@ def _pair_count(extra: dict) -> int:
 
 
 def reachable_sets(obj, hands: Sequence[str], grasps: Sequence, *, yaw_deg: float = 0.0,
-                   base_distance: float = 0.65, arm_collisions: bool = True) -> tuple[list, list[int]]:
+                   base_distance: float = 0.65, arm_collisions: bool = True,
+                   paths: bool = True) -> tuple[list, list[int]]:
     """The grasp sets with ``ok`` False where the robot's arm cannot reach the grasp (with ``arm_collisions``:
-    without its links hitting the object or the floor), for the object turned by ``yaw_deg``, and the reachable
-    count per robot (the set-up of :func:`constraints_experiment`)."""
-    sets, masks, _, _, _ = _reach(obj, list(hands), grasps, yaw_deg, base_distance, arm_collisions)
+    without its links hitting the object or the floor; with ``paths`` too: by a collision-free approach path,
+    :func:`mrjax.coordination.approach_paths`), for the object turned by ``yaw_deg``, and the reachable count per
+    robot (the set-up of :func:`constraints_experiment`)."""
+    sets, masks, _, _, _, _ = _reach(obj, list(hands), grasps, yaw_deg, base_distance, arm_collisions, paths)
     return sets, [int(r.sum()) for r in masks]
 
 
 def arm_pair_collisions(obj, hands: Sequence[str], grasps: Sequence, *, yaw_deg: float = 0.0,
-                        base_distance: float = 0.65, arm_collisions: bool = True):
+                        base_distance: float = 0.65, arm_collisions: bool = True, paths: bool = True):
     """:func:`reachable_sets` with the arms' link collisions between robots: ``(sets, counts, extra)``, where
     ``extra[(i, j)]`` (``(G_i, G_j)`` bool) marks the grasp pairs whose arm configurations intersect
-    (:func:`mrjax.coordination._reach.arms_collide`; for :func:`mrjax.coordination.quality_tables`'
-    ``extra_collisions``). Without ``arm_collisions`` no pair is marked."""
-    sets, masks, qs, arms, bases = _reach(obj, list(hands), grasps, yaw_deg, base_distance, arm_collisions)
-    extra = _arm_pairs(arms, qs, bases) if arm_collisions else {}
+    (:func:`mrjax.coordination._reach.arms_collide`) or, with ``paths``, where robot j's approach path passes
+    through robot i's arm at its grasp (:func:`mrjax.coordination._reach.path_collisions`; the robots grasp in
+    order); for :func:`mrjax.coordination.quality_tables`' ``extra_collisions``. Without ``arm_collisions`` no
+    pair is marked."""
+    sets, masks, qs, arms, bases, aps = _reach(obj, list(hands), grasps, yaw_deg, base_distance, arm_collisions,
+                                               paths)
+    extra = _arm_pairs(arms, qs, bases, aps) if arm_collisions else {}
     return sets, [int(r.sum()) for r in masks], extra
 
 
 def constraints_experiment(obj: str = "table_1.9kg", hands: Sequence[str] = ("barrett", "jaco"),
                            n_hypotheses: int = 30, *, n_poses: int = 8, approaches: Sequence[str] = ("CZ", "DI", "DA", "DE"),
                            top: int = 3, ps: float = 0.5, base_distance: float = 0.65, min_reachable: int = 2,
-                           arm_collisions: bool = True, tables_fn=None, out=None) -> dict:
+                           arm_collisions: bool = True, paths: bool = True, tables_fn=None, out=None) -> dict:
     """Table 6.1 in simulation: top-``top`` ε of each approach as % of the pose's maximum, over reachable poses.
 
     Args:
@@ -142,6 +168,11 @@ def constraints_experiment(obj: str = "table_1.9kg", hands: Sequence[str] = ("ba
         arm_collisions: a grasp counts as reachable only with an IK solution whose arm links clear the object
             and the floor (:func:`mrjax.coordination._reach.arm_collisions`), and a pair of grasps whose arms'
             links intersect is a collision (:func:`arm_pair_collisions`); False: reachability alone.
+        paths: with ``arm_collisions``, a grasp counts as reachable only when RRT-Connect finds a collision-free
+            path from the arm's home to it (:func:`mrjax.coordination.approach_paths`: "Collision at the arm
+            links and object were taken into account while planning motions using a Rapidly Exploring Random
+            Tree planner"), and a pair is a collision when the second robot's path passes through the first
+            robot's arm at its grasp.
         tables_fn: a :class:`PipelineTables` (default: MuJoCo C closing).
         out: folder for ``constraints_experiment/results.json`` and ``table.md``, or None.
 
@@ -167,8 +198,8 @@ def constraints_experiment(obj: str = "table_1.9kg", hands: Sequence[str] = ("ba
     poses = []
     for k in range(int(n_poses)):
         yaw_deg = 360.0 * k / n_poses
-        filtered, counts, extra = arm_pair_collisions(o, hands, grasps, yaw_deg=yaw_deg,
-                                                      base_distance=base_distance, arm_collisions=arm_collisions)
+        filtered, counts, extra = arm_pair_collisions(o, hands, grasps, yaw_deg=yaw_deg, base_distance=base_distance,
+                                                      arm_collisions=arm_collisions, paths=paths)
         entry = {"yaw_deg": yaw_deg, "reachable": counts, "kept": min(counts) >= min_reachable, "top": {},
                  "arm_pair_collisions": _pair_count(extra)}
         if entry["kept"]:
@@ -190,7 +221,8 @@ def constraints_experiment(obj: str = "table_1.9kg", hands: Sequence[str] = ("ba
     fmt = lambda v: "–" if v is None else f"{v:.1f}"  # noqa: E731
     lines = [f"Effect of constraints ({_model_name(obj)}, {' + '.join(hands)} on "
              f"{' + '.join(MOUNTS[h][0] for h in hands)}, {n_hypotheses} hypotheses each, {n_poses} poses; "
-             f"{len(kept)} kept; arm links {'checked' if arm_collisions else 'not checked'} for collisions)", "", "| approach | " + " | ".join(f"top {r + 1} (% of max)" for r in range(top)) + " |",
+             f"{len(kept)} kept; arm links {'checked' if arm_collisions else 'not checked'} for collisions"
+             f"{'; RRT-Connect approach paths' if paths and arm_collisions else ''})", "", "| approach | " + " | ".join(f"top {r + 1} (% of max)" for r in range(top)) + " |",
              "|---|" + "---|" * top]
     for a in approaches:
         lines.append(f"| {a} | " + " | ".join(fmt(v) for v in average[a]) + " |")
@@ -201,5 +233,6 @@ def constraints_experiment(obj: str = "table_1.9kg", hands: Sequence[str] = ("ba
     md = "\n".join(lines) + "\n"
     result = {"object": _model_name(obj), "hands": hands, "arms": [MOUNTS[h][0] for h in hands],
               "n_hypotheses": int(n_hypotheses), "ps": float(ps), "base_distance": float(base_distance),
-              "arm_collisions": bool(arm_collisions), "source": "pipeline", "poses": poses, "average": average, "markdown": md, "files": []}
+              "arm_collisions": bool(arm_collisions),
+              "paths": bool(paths and arm_collisions), "source": "pipeline", "poses": poses, "average": average, "markdown": md, "files": []}
     return save_result(result, out, "constraints_experiment")

@@ -71,7 +71,7 @@ def _spearman(a, b) -> Optional[float]:
 def lift_experiment(obj: str = "table_1.9kg", hands: Sequence[str] = ("barrett", "jaco"), n_hypotheses: int = 30, *,
                     approaches: Sequence[str] = LIFT_APPROACHES, top: int = 3, ps: float = 0.5, config=None,
                     reachable: bool = False, yaw_deg=None, base_distance: float = 0.65, arm_collisions: bool = True,
-                    tables_fn=None, out=None) -> dict:
+                    paths: bool = True, tables_fn=None, out=None) -> dict:
     """Ch. 6.2.5 (Tables 6.2-6.3) in simulation: M1-M5 of each approach's top cooperative grasps, beside ε.
 
     Args:
@@ -91,6 +91,9 @@ def lift_experiment(obj: str = "table_1.9kg", hands: Sequence[str] = ("barrett",
             robot is largest.
         arm_collisions: with ``reachable``, an IK solution must leave the arm's links clear of the object and
             the floor, and grasp pairs whose arms intersect are collisions (False: reachability alone).
+        paths: with ``reachable`` and ``arm_collisions``, a grasp needs a collision-free RRT-Connect path from
+            the arm's home (:func:`mrjax.coordination.approach_paths`), and a pair whose second robot's path
+            passes through the first robot's arm is a collision.
         tables_fn: a :class:`mrjax.coordination._pipeline.PipelineTables` (default: MuJoCo C closing).
         out: folder for ``lift_experiment/results.json`` and ``table.md`` (written atomically), or None.
 
@@ -118,13 +121,14 @@ def lift_experiment(obj: str = "table_1.9kg", hands: Sequence[str] = ("barrett",
         from mrjax.coordination._tables import quality_tables
 
         yaws = [float(yaw_deg)] if yaw_deg is not None else [45.0 * k for k in range(8)]
-        options = [(y, _reach(o, hands, grasps, y, base_distance, arm_collisions)) for y in yaws]
+        options = [(y, _reach(o, hands, grasps, y, base_distance, arm_collisions, paths)) for y in yaws]
         # the pose where the fewest reachable grasps of any robot is largest; the arms' pairs only there
-        y, (grasps, masks, qs, arms, bases) = max(options, key=lambda t: min(int(r.sum()) for r in t[1][1]))
+        y, (grasps, masks, qs, arms, bases, aps) = max(options, key=lambda t: min(int(r.sum()) for r in t[1][1]))
         counts = [int(r.sum()) for r in masks]
-        extra = _arm_pairs(arms, qs, bases) if arm_collisions else {}
+        extra = _arm_pairs(arms, qs, bases, aps) if arm_collisions else {}
         pose = {"yaw_deg": y, "reachable": counts, "base_distance": float(base_distance),
-                "arm_collisions": bool(arm_collisions), "arm_pair_collisions": _pair_count(extra)}
+                "arm_collisions": bool(arm_collisions), "paths": bool(paths and arm_collisions),
+                "arm_pair_collisions": _pair_count(extra)}
         tables = quality_tables(grasps, "epsilon", hands=hand_models, obj=o, extra_collisions=extra)
     else:
         tables = tf(obj, hands, n_hypotheses)

@@ -141,12 +141,16 @@ def _in_contact(m, d, below: float) -> bool:
     return bool(d.ncon) and bool(np.any(d.contact.dist[: d.ncon] < below))
 
 
-def _arm_scene_xml(arm, obj, T_obj_base, *, floor: bool, clearance: float) -> str:
-    """MJCF of the arm (world = its base frame) beside the object's convex parts and, optionally, the floor.
+def _arm_scene_xml(arm, obj, T_obj_base, *, floor: bool, clearance: float, mount: bool = False,
+                   others=()) -> str:
+    """MJCF of the arm (world = its base frame) beside the object's convex parts, optionally the floor, and
+    other arms held at fixed configurations (``others``: ``(arm, T_obj_base)`` pairs; their joints follow the
+    planning arm's in ``qpos``).
 
-    Only arm-object and arm-floor pairs collide: arm geoms have contype 1 / conaffinity 0, object and floor
-    geoms contype 0 / conaffinity 1. The last link (the hand's mount; the hand's own collisions are those of the
-    grasp closing) collides with nothing, the first link (on the floor) not with the floor.
+    Only the arm against the obstacles collides: arm geoms have contype 1 / conaffinity 0, object, floor and other
+    arms' geoms contype 0 / conaffinity 1. Unless ``mount``, the last link (the hand's mount; the hand's own
+    collisions are those of the grasp closing) collides with nothing; the first link (on the floor) never with the
+    floor.
     """
     import xml.etree.ElementTree as ET
 
@@ -158,8 +162,9 @@ def _arm_scene_xml(arm, obj, T_obj_base, *, floor: bool, clearance: float) -> st
         g.set("conaffinity", "0")
         g.set("margin", repr(float(clearance)))
     links = [b for b in root.find("worldbody").iter("body") if b.find("joint") is not None]
-    for g in links[-1].findall("geom"):
-        g.set("contype", "0")
+    if not mount:
+        for g in links[-1].findall("geom"):
+            g.set("contype", "0")
     assets, geoms = object_elements(obj, "convex")
     if assets:
         a = root.find("asset")
@@ -178,7 +183,71 @@ def _arm_scene_xml(arm, obj, T_obj_base, *, floor: bool, clearance: float) -> st
         if c is None:
             c = ET.SubElement(root, "contact")
         ET.SubElement(c, "exclude", body1="mrjax_floor", body2=links[0].get("name"))
+    top = root.find("default")
+    for k, (other, T_other) in enumerate(others):
+        prefix = f"other{k}_"
+        default, base = _arm_bodies(other, prefix, T_bo @ np.asarray(T_other, float), 0, 1)
+        sub = ET.SubElement(top, "default", attrib={"class": prefix + "arm"})
+        sub.extend(list(default))
+        base.set("childclass", prefix + "arm")
+        root.find("worldbody").append(base)
     return ET.tostring(root, encoding="unicode")
+
+
+class ArmScene:
+    """One arm beside the object, the floor and other arms at fixed configurations, as a reusable collision
+    test: ``scene(q)`` with ``q`` ``(K, n)`` returns ``(K,)`` bool (MuJoCo C's ``mj_kinematics`` +
+    ``mj_collision``, one model built once). The collision test of :func:`arm_collisions` and of the motion
+    planning in :func:`approach_paths`.
+
+    Args:
+        arm: a :class:`mrjax.kinematics.Arm` of ``data/arms/``.
+        T_obj_base: ``(4, 4)`` the arm's base in the object frame.
+        obj: the object (convex ``collision_meshes``, else its mesh's convex hull; ``mesh`` for the floor).
+        floor: the support plane under the object (its lowest vertex) is an obstacle.
+        clearance: [m] a link closer than this to an obstacle counts as a collision.
+        mount: the last link (the hand's mount) collides too (on an approach path, away from the grasp).
+        others: ``(arm, q, T_obj_base)`` triples: other arms, fixed at ``q`` (every link an obstacle).
+    """
+
+    def __init__(self, arm, T_obj_base, obj, *, floor: bool = True, clearance: float = 0.0, mount: bool = False,
+                 others=()):
+        import mujoco
+
+        T_ob = _as_T(T_obj_base, "T_obj_base")
+        if not (np.isfinite(clearance) and clearance >= 0):
+            raise InputError(f"clearance: expected a finite value >= 0, got {clearance!r}")
+        fixed = []
+        for k, item in enumerate(others):
+            if len(item) != 3:
+                raise InputError(f"others[{k}]: expected an (arm, q, T_obj_base) triple")
+            o_arm, o_q, o_T = item
+            o_q = np.asarray(o_q, dtype=float)
+            if o_q.shape != (o_arm.n_dof,) or not np.all(np.isfinite(o_q)):
+                raise InputError(f"others[{k}]: expected finite joint angles of shape ({o_arm.n_dof},), got "
+                                 f"{o_q.shape}")
+            fixed.append((o_arm, _as_T(o_T, f"others[{k}] T_obj_base"), o_q))
+        self.arm, self.n, self.clearance = arm, arm.n_dof, float(clearance)
+        self.model = mujoco.MjModel.from_xml_string(_arm_scene_xml(
+            arm, obj, T_ob, floor=floor, clearance=float(clearance), mount=mount,
+            others=[(a, T) for a, T, _ in fixed]))
+        self.data = mujoco.MjData(self.model)
+        off = self.n
+        for a, _, q in fixed:
+            self.data.qpos[off: off + a.n_dof] = q
+            off += a.n_dof
+
+    def __call__(self, q) -> np.ndarray:
+        q = np.asarray(q, dtype=float)
+        if q.ndim != 2 or q.shape[1] != self.n:
+            raise InputError(f"q: expected shape (K, {self.n}), got {q.shape}")
+        if not np.all(np.isfinite(q)):
+            raise InputError("q: expected finite joint angles")
+        out = np.zeros(len(q), dtype=bool)
+        for k, qk in enumerate(q):
+            self.data.qpos[: self.n] = qk
+            out[k] = _in_contact(self.model, self.data, self.clearance)
+        return out
 
 
 def arm_collisions(arm, q, T_obj_base, obj, *, floor: bool = True, clearance: float = 0.0) -> np.ndarray:
@@ -186,9 +255,9 @@ def arm_collisions(arm, q, T_obj_base, obj, *, floor: bool = True, clearance: fl
 
     The arm's links (capsules of its MJCF in ``data/arms/``) at each configuration against the object's convex
     parts and, with ``floor``, the support plane under the object (its lowest vertex), by MuJoCo C's collision
-    detection (``mj_kinematics`` + ``mj_collision``). Not checked: the last link, which carries the hand (the
-    hand's collisions with the object are the grasp closing's), the first link against the floor it stands on,
-    and links against each other or another arm.
+    detection (``mj_kinematics`` + ``mj_collision``; :class:`ArmScene`). Not checked: the last link, which carries
+    the hand (the hand's collisions with the object are the grasp closing's), the first link against the floor it
+    stands on, and links against each other or another arm.
 
     Args:
         arm: a :class:`mrjax.kinematics.Arm` of ``data/arms/`` (``load_arm("jaco")``, ``"kuka_lwr4p"``).
@@ -203,24 +272,12 @@ def arm_collisions(arm, q, T_obj_base, obj, *, floor: bool = True, clearance: fl
         InputError: bad ``q`` shape, non-finite ``q``, negative ``clearance``, an arm without an MJCF in
             ``data/arms/``, or a bad transform.
     """
-    import mujoco
-
-    T_ob = _as_T(T_obj_base, "T_obj_base")
     q = np.asarray(q, dtype=float)
     single = q.ndim == 1
     q = np.atleast_2d(q)
     if q.ndim != 2 or q.shape[1] != arm.n_dof:
         raise InputError(f"q: expected shape (K, {arm.n_dof}) or ({arm.n_dof},), got {np.shape(q)}")
-    if not np.all(np.isfinite(q)):
-        raise InputError("q: expected finite joint angles")
-    if not (np.isfinite(clearance) and clearance >= 0):
-        raise InputError(f"clearance: expected a finite value >= 0, got {clearance!r}")
-    m = mujoco.MjModel.from_xml_string(_arm_scene_xml(arm, obj, T_ob, floor=floor, clearance=float(clearance)))
-    d = mujoco.MjData(m)
-    out = np.zeros(len(q), dtype=bool)
-    for k, qk in enumerate(q):
-        d.qpos[: arm.n_dof] = qk
-        out[k] = _in_contact(m, d, clearance)
+    out = ArmScene(arm, T_obj_base, obj, floor=floor, clearance=clearance)(q)
     return out[0] if single else out
 
 
@@ -291,4 +348,185 @@ def arms_collide(arm_a, q_a, T_obj_base_a, arm_b, q_b, T_obj_base_b) -> np.ndarr
         for j in np.nonzero(fin[1])[0]:
             d.qpos[na:] = qs[1][j]
             out[i, j] = _in_contact(m, d, 0.0)
+    return out
+
+
+#: Start configurations of the approach paths (arm pointing up, clear of a floor-standing object beside it):
+#: the LWR4+'s stretched "candle" and the Jaco's upper arm up, forearm horizontal.
+HOME = {"kuka_lwr4p": (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0),
+        "jaco": (0.0, np.pi / 2, -np.pi / 2, 0.0, 0.0, 0.0)}
+
+
+@dataclasses.dataclass(frozen=True)
+class ApproachPaths:
+    """Per grasp, how the arm gets there (:func:`approach_paths`).
+
+    Attributes:
+        ok: ``(G,)`` a path was found (the grasp had an IK solution, the pre-grasp configuration is reachable and
+            clear, the final approach is clear, and RRT-Connect joined home to the pre-grasp).
+        paths: ``G`` entries, ``(P, n)`` configurations from home through the pre-grasp and the final approach's
+            steps to the grasp (None where not ``ok``).
+        q_pre: ``(G, n)`` pre-grasp configurations (NaN where the pre-grasp IK failed).
+        reason: ``G`` strings: "ok", "no grasp solution", "pre-grasp unreachable", "pre-grasp in collision",
+            "final approach in collision" or "no path".
+    """
+
+    ok: np.ndarray
+    paths: list
+    q_pre: np.ndarray
+    reason: list
+
+
+def approach_paths(grasps, arm, q_grasp, T_obj_base, obj, *, approach, T_ee_palm=None, standoff: float = 0.08,
+                   q_home=None, floor: bool = True, clearance: float = 0.0, others=(), step: float = 0.3,
+                   resolution: float = 0.05, max_iters: int = 1500, seed: int = 0, substeps: int = 4,
+                   line_tol: float = 0.01) -> ApproachPaths:
+    """Collision-free joint-space paths from ``q_home`` to each grasp's arm configuration (Ch. 6.2.2: "Collision
+    at the arm links and object were taken into account while planning motions using a Rapidly Exploring Random
+    Tree planner").
+
+    Per grasp: the final approach is the palm's straight line along the hand's approach axis, from the pre-grasp
+    pose ``standoff`` back to the grasp, in ``substeps`` IK steps (:func:`mrjax.kinematics.ik_dls`, each started
+    from the previous step's solution, the first from the grasp's); the joints move linearly between steps, and
+    the palm must stay within ``line_tol`` of the line (8 points per step; a branch change fails the grasp). The pre-grasp configuration must clear the object, the floor
+    and ``others`` with every link, the hand's mount included (:class:`ArmScene`); the final approach must clear
+    them with the mount excluded (it ends in contact through the hand); and :func:`mrjax.planning.rrt_connect`
+    must join ``q_home`` to the pre-grasp configuration with every link clear. The hand's fingers are not part of
+    the arm scene.
+
+    Args:
+        grasps: the :class:`mrjax.sim.GraspSet` (palm poses in the object frame).
+        arm: a :class:`mrjax.kinematics.Arm` of ``data/arms/``.
+        q_grasp: ``(G, n)`` the grasps' arm configurations (:func:`grasp_reachability`; NaN rows: unreachable).
+        T_obj_base: ``(4, 4)`` the arm's base in the object frame.
+        obj: the object.
+        approach: ``(3,)`` the hand's approach axis in the palm frame (``Hand.approach_axis``).
+        T_ee_palm: ``(4, 4)`` the palm in the arm's end-effector site frame (default identity).
+        standoff: [m] the pre-grasp's back-off (> 0).
+        q_home: ``(n,)`` the start (default :data:`HOME` of the arm); must be clear of the obstacles.
+        floor, clearance: as in :class:`ArmScene`.
+        others: ``(arm, q, T_obj_base)`` triples of other arms fixed at their grasps (sequential execution).
+        step, resolution, max_iters, seed: :func:`mrjax.planning.rrt_connect`'s.
+        substeps: IK steps of the final approach (>= 1).
+        line_tol: [m] the palm's largest distance from the approach line during the final approach.
+
+    Raises:
+        InputError: bad shapes, a non-positive ``standoff`` or ``line_tol``, ``substeps < 1``, a zero ``approach``, no default home for the arm, or a
+            home configuration in collision.
+    """
+    import jax.numpy as jnp
+
+    from mrjax.kinematics import forward_kinematics, ik_dls
+    from mrjax.planning import rrt_connect
+    from mrjax.planning._motion import interpolate
+
+    poses = np.asarray(grasps.poses, dtype=float) if hasattr(grasps, "poses") else None
+    if poses is None or poses.ndim != 2 or poses.shape[1] != 7:
+        raise InputError(f"grasps: expected a GraspSet with poses (G, 7), got {type(grasps).__name__}")
+    G, n = len(poses), arm.n_dof
+    q_grasp = np.asarray(q_grasp, dtype=float)
+    if q_grasp.shape != (G, n):
+        raise InputError(f"q_grasp: expected shape ({G}, {n}) (one configuration per grasp), got {q_grasp.shape}")
+    ax = np.asarray(approach, dtype=float).reshape(-1)
+    if ax.shape != (3,) or not np.all(np.isfinite(ax)) or np.linalg.norm(ax) < 1e-9:
+        raise InputError(f"approach: expected a finite non-zero 3-vector, got {np.asarray(approach).shape}")
+    ax = ax / np.linalg.norm(ax)
+    if not (np.isfinite(standoff) and standoff > 0):
+        raise InputError(f"standoff: expected a finite value > 0 [m], got {standoff!r}")
+    if not (np.isfinite(line_tol) and line_tol > 0):
+        raise InputError(f"line_tol: expected a finite value > 0 [m], got {line_tol!r}")
+    if not isinstance(substeps, (int, np.integer)) or isinstance(substeps, bool) or substeps < 1:
+        raise InputError(f"substeps: expected an int >= 1, got {substeps!r}")
+    T_ob = _as_T(T_obj_base, "T_obj_base")
+    T_ep = np.eye(4) if T_ee_palm is None else _as_T(T_ee_palm, "T_ee_palm")
+    lo, hi = np.asarray(arm.q_min, float), np.asarray(arm.q_max, float)
+    if q_home is None:
+        if arm.name not in HOME:
+            raise InputError(f"q_home: no default home for arm {arm.name!r}; pass a configuration")
+        q_home = HOME[arm.name]
+    q_home = np.asarray(q_home, dtype=float)
+    if q_home.shape != (n,) or not np.all(np.isfinite(q_home)) or np.any(q_home < lo) or np.any(q_home > hi):
+        raise InputError(f"q_home: expected finite ({n},) joint angles within the limits")
+    full = ArmScene(arm, T_ob, obj, floor=floor, clearance=clearance, mount=True, others=others)
+    near = ArmScene(arm, T_ob, obj, floor=floor, clearance=clearance, mount=False, others=others)
+    if full(q_home[None])[0]:
+        raise InputError("q_home: the home configuration collides with the object, the floor or another arm")
+    has = np.all(np.isfinite(q_grasp), axis=1)
+    reason = ["no grasp solution" if not h else "" for h in has]
+    # the retreat: the palm backed off along its approach axis in `substeps` equal steps, each step's IK started
+    # from the last one's solution, so the configurations follow the straight Cartesian approach
+    retreat = np.full((substeps + 1, G, n), np.nan)
+    retreat[0] = q_grasp
+    alive = has.copy()
+    T_palm = _pose_to_T(np.where(has[:, None], poses, [0, 0, 0, 1.0, 0, 0, 0]))
+    P0, A = T_palm[:, :3, 3], T_palm[:, :3, :3] @ ax  # the approach line of each grasp, in the object frame
+    frac = np.linspace(0.0, 1.0, 9)[1:]
+    dtype = np.asarray(arm.q_min).dtype
+    for k in range(1, substeps + 1):
+        if not alive.any():
+            break
+        T_back = np.eye(4)
+        T_back[:3, 3] = -standoff * k / substeps * ax
+        T_target = np.linalg.inv(T_ob)[None] @ T_palm @ T_back[None] @ np.linalg.inv(T_ep)[None]
+        q0 = np.where(alive[:, None], retreat[k - 1], (lo + hi) / 2).astype(dtype)
+        q, info = ik_dls(arm, jnp.asarray(T_target.astype(dtype)), jnp.asarray(q0), tol_pos=1e-3, tol_rot=1e-2,
+                         max_iters=300)
+        q = np.asarray(q, dtype=float)
+        # between two steps the joints move linearly: the palm must stay within line_tol of the approach line
+        # (a branch change or a pass near a singularity leaves it)
+        prev = np.where(alive[:, None], retreat[k - 1], q)
+        qi = prev[:, None] + frac[None, :, None] * (q - prev)[:, None]  # (G, M, n)
+        T_pts = T_ob[None, None] @ np.asarray(forward_kinematics(arm, jnp.asarray(qi.astype(dtype))), float) \
+            @ T_ep[None, None]
+        dev = T_pts[..., :3, 3] - P0[:, None]
+        off = dev - (dev @ A[:, :, None]) * A[:, None, :]
+        alive &= np.asarray(info.converged) & np.all(np.linalg.norm(off, axis=-1) <= line_tol, axis=1)
+        retreat[k][alive] = q[alive]
+    q_pre = np.where(alive[:, None], retreat[-1], np.nan)
+    paths = [None] * G
+    for g in np.nonzero(has)[0]:
+        if not alive[g]:
+            reason[g] = "pre-grasp unreachable"
+        elif full(q_pre[g][None])[0]:
+            reason[g] = "pre-grasp in collision"
+        elif near(np.concatenate([interpolate(retreat[k + 1, g], retreat[k, g], resolution)[:-1]
+                                  for k in range(substeps)])[1:]).any():
+            reason[g] = "final approach in collision"
+        else:
+            plan = rrt_connect(full, q_home, q_pre[g], lo, hi, step=step, resolution=resolution,
+                               max_iters=max_iters, seed=seed + int(g))
+            if plan.found:
+                paths[g] = np.concatenate([plan.path, retreat[substeps - 1::-1, g]])
+                reason[g] = "ok"
+            else:
+                reason[g] = "no path"
+    ok = np.array([r == "ok" for r in reason], dtype=bool)
+    return ApproachPaths(ok=ok, paths=paths, q_pre=q_pre, reason=reason)
+
+
+def path_collisions(arm_a, q_a, T_obj_base_a, arm_b, paths_b, T_obj_base_b, *, resolution: float = 0.05) -> np.ndarray:
+    """Which of arm b's approach paths pass through arm a standing at its grasps: ``(G_a, G_b)`` bool (sequential
+    execution: a grasps first, then b moves in).
+
+    Every edge of each path in ``paths_b`` is checked at ``resolution`` (:func:`mrjax.planning._motion.interpolate`)
+    against arm a at each row of ``q_a`` by :func:`arms_collide`. A NaN row of ``q_a`` or a None path collides with
+    nothing (those grasps are unreachable anyway).
+    """
+    from mrjax.planning._motion import interpolate
+
+    q_a = np.asarray(q_a, dtype=float)
+    dense, owner = [], []
+    for j, p in enumerate(paths_b):
+        if p is None:
+            continue
+        pts = np.concatenate([interpolate(p[k], p[k + 1], resolution)[:-1] for k in range(len(p) - 1)] + [p[-1:]])
+        dense.append(pts)
+        owner.append(np.full(len(pts), j))
+    out = np.zeros((len(q_a), len(paths_b)), dtype=bool)
+    if not dense:
+        return out
+    hit = arms_collide(arm_a, q_a, T_obj_base_a, arm_b, np.concatenate(dense), T_obj_base_b)
+    owner = np.concatenate(owner)
+    for j in np.unique(owner):
+        out[:, j] = hit[:, owner == j].any(axis=1)
     return out
