@@ -327,6 +327,18 @@ def test_approach_paths_clear_the_box_by_capsule_geometry():
         for k, qk in enumerate(p[len(p) - substeps - 1:][::-1]):
             Tk = T_obj_base @ np.asarray(mk.forward_kinematics(arm, jnp.asarray(qk)))
             np.testing.assert_allclose(Tk[:3, 3], T[g][:3, 3] - 0.06 * k / substeps * T[g][:3, 2], atol=2e-3)
+    # with the hand riding on the arm (open): a subset of the paths, each RRT part clear of the box with the hand
+    from mrjax import models
+    from mrjax.coordination._reach import ArmScene
+
+    hand = models.load_hand("jaco")
+    aph = approach_paths(gs, arm, q_g, T_obj_base, obj, approach=[0, 0, 1.0], standoff=0.06, clearance=0.01,
+                         seed=1, hand=hand)
+    assert np.all(aph.ok <= ap.ok) and aph.ok.sum() >= 3
+    with_hand = ArmScene(arm, T_obj_base, obj, mount=True, hand=hand)
+    for g in np.nonzero(aph.ok)[0]:
+        rrt = aph.paths[g][: len(aph.paths[g]) - substeps]
+        assert not with_hand(np.concatenate([interpolate(a, b, 0.05) for a, b in zip(rrt[:-1], rrt[1:])])).any()
     # errors: a home inside the box, bad arguments
     with pytest.raises(InputError, match="q_home"):
         T_in = np.eye(4)
@@ -376,3 +388,59 @@ def test_path_collisions_mark_paths_through_the_other_arm():
                 assert not got[i, j], (i, j)
                 decided.append(False)
     assert True in decided and False in decided
+
+
+@pytest.mark.parametrize("hand_name", ["jaco", "barrett"])
+def test_arm_scene_hand_matches_the_hand_placed_by_forward_kinematics(hand_name):
+    """The hand that rides on the arm in ArmScene collides exactly where the hand's own MJCF, its mocap palm put
+    at the palm pose of mrjax FK (base @ T_base_ee @ T_ee_palm), hits the box (MuJoCo C on a separate hand-only
+    scene, pre-shape joints set); the arm's links (mount excluded) by arm_collisions."""
+    import mujoco
+    import jax.numpy as jnp
+    from scipy.spatial.transform import Rotation as Rot
+
+    from mrjax import models
+    from mrjax.coordination._constraints import MOUNTS
+    from mrjax.coordination._reach import ArmScene, arm_collisions
+
+    hand = models.load_hand(hand_name)
+    arm = mk.load_arm(MOUNTS[hand_name][0])
+    T_ep = np.eye(4)
+    T_ep[2, 3] = MOUNTS[hand_name][1]
+    h = np.array([0.15, 0.2, 0.3])
+    obj = _box_obj(h)
+    T_obj_base = np.eye(4)
+    T_obj_base[:3, 3] = [-0.35, 0.05, 0.0]
+    rng = np.random.default_rng(4)
+    q = rng.uniform(np.asarray(arm.q_min), np.asarray(arm.q_max), size=(300, arm.n_dof))
+    pre = rng.uniform(hand.preshape_lower, hand.preshape_upper) if hand.n_preshape else np.zeros(0)
+    q_hand = hand.joints_for(pre)
+    scene = ArmScene(arm, T_obj_base, obj, floor=False, hand=hand, T_ee_palm=T_ep)
+    scene.set_hand(q_hand)
+    got = scene(q)
+    links = arm_collisions(arm, q, T_obj_base, obj, floor=False)
+    # the reference: the hand's own MJCF with the box, palm (mocap) at the FK palm pose
+    import xml.etree.ElementTree as ET
+
+    root = ET.parse(hand.xml_path).getroot()
+    ET.SubElement(root.find("worldbody"), "geom", name="ref_box", type="box", size=" ".join(repr(float(v)) for v in h),
+                  pos=f"0 0 {float(h[2])!r}", contype="0", conaffinity="1")
+    m = mujoco.MjModel.from_xml_string(ET.tostring(root, encoding="unicode"))
+    d = mujoco.MjData(m)
+    for j, name in enumerate(hand.joint_names):
+        d.qpos[m.jnt_qposadr[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, name)]] = q_hand[j]
+    T_palm = T_obj_base[None] @ np.asarray(mk.forward_kinematics(arm, jnp.asarray(q))) @ T_ep[None]
+    box_id = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "ref_box")
+    ref = np.zeros(len(q), bool)
+    for k in range(len(q)):
+        d.mocap_pos[0] = T_palm[k, :3, 3]
+        d.mocap_quat[0] = Rot.from_matrix(T_palm[k, :3, :3]).as_quat()[[3, 0, 1, 2]]
+        mujoco.mj_kinematics(m, d)
+        mujoco.mj_collision(m, d)
+        ref[k] = any(box_id in (c.geom1, c.geom2) and c.dist < 0 for c in d.contact[: d.ncon])
+    np.testing.assert_array_equal(got, ref | links)
+    assert ref.sum() >= 5 and (ref & ~links).sum() >= 3  # the hand adds collisions the links alone miss
+    with pytest.raises(InputError, match="q_hand"):
+        scene.set_hand(np.zeros(len(q_hand) + 1))
+    with pytest.raises(InputError, match="no hand"):
+        ArmScene(arm, T_obj_base, obj).set_hand(q_hand)

@@ -26,9 +26,10 @@ collision that this one has. With ``paths=True`` (the default), as the dissertat
 ("Collision at the arm links and object were taken into account while planning motions"), a grasp also needs a
 collision-free path (:func:`mrjax.coordination.approach_paths`): from the arm's home (:data:`HOME`, arm up) by
 RRT-Connect to a pre-grasp pose 8 cm back along the hand's approach axis, every link clear (the hand's mount
-included), then straight along the approach axis to the grasp; the robots grasp in order, so a pair also collides
-when the second robot's path passes through the first robot's arm at its grasp. Not modelled: the hands' fingers
-on the path (only the arm links; the hand's mount link stands for the hand), the lift's closed-chain motion.
+included) and the hand too (its MJCF on the arm, open in the grasp's pre-shape), then straight along the approach
+axis to the grasp (the open hand clear up to the last step); the robots grasp in order, so a pair also collides
+when the second robot's path passes through the first robot's arm at its grasp. Not modelled: the other robot's
+hand in that check (its arm's links only), the lift's closed-chain motion.
 """
 
 from __future__ import annotations
@@ -94,8 +95,8 @@ def _reach(obj, hands, grasps, yaw_deg, base_distance, arm_collisions, paths=Fal
         reach, q = grasp_reachability(g, a, T, T_ee_palm=m, obj=obj if arm_collisions else None)
         ap = None
         if paths and arm_collisions:
-            ap = approach_paths(g, a, q, T, obj, approach=models.load_hand(h).approach_axis, T_ee_palm=m,
-                                seed=seed)
+            hand = models.load_hand(h)
+            ap = approach_paths(g, a, q, T, obj, approach=hand.approach_axis, T_ee_palm=m, hand=hand, seed=seed)
             reach = reach & ap.ok
             q = np.where(reach[:, None], q, np.nan)
         sets.append(_mark_unreachable(g, reach))

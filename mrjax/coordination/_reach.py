@@ -141,11 +141,49 @@ def _in_contact(m, d, below: float) -> bool:
     return bool(d.ncon) and bool(np.any(d.contact.dist[: d.ncon] < below))
 
 
+def _attach_hand(root, links, hand, T_ee_palm, contype: int, clearance: float):
+    """Add ``hand``'s bodies (its MJCF's palm body, names prefixed ``hand_``) to the arm's last link at the
+    end-effector site times ``T_ee_palm``; its geoms collide like the mount (``contype``)."""
+    import copy
+    import xml.etree.ElementTree as ET
+
+    from mrjax.sim._scene import _fmt, _mat_to_quat
+
+    hroot = ET.parse(hand.xml_path).getroot()
+    palm = next(b for b in hroot.find("worldbody").iter("body") if b.get("name") == hand.palm_body)
+    palm = copy.deepcopy(palm)
+    palm.attrib.pop("mocap", None)
+    for el in palm.iter():
+        if "name" in el.attrib:
+            el.set("name", "hand_" + el.get("name"))
+        if el.tag == "geom":
+            el.set("contype", str(contype))
+            el.set("conaffinity", "0")
+            el.set("margin", repr(float(clearance)))
+        if el.tag == "joint" and el.get("range") is not None:
+            el.set("limited", "true")
+    site = next(st for st in links[-1].iter("site") if st.get("name") == "ee")
+    T_site = np.eye(4)
+    T_site[:3, 3] = [float(v) for v in site.get("pos", "0 0 0").split()]
+    w, x, y, z = [float(v) for v in site.get("quat", "1 0 0 0").split()]
+    from scipy.spatial.transform import Rotation
+
+    T_site[:3, :3] = Rotation.from_quat([x, y, z, w]).as_matrix()
+    T = T_site @ T_ee_palm
+    palm.set("pos", _fmt(T[:3, 3]))
+    palm.set("quat", _fmt(_mat_to_quat(T[:3, :3])))
+    hdef = hroot.find("default")
+    if hdef is not None:
+        root.find("default").extend(copy.deepcopy(list(hdef)))
+    links[-1].append(palm)
+
+
 def _arm_scene_xml(arm, obj, T_obj_base, *, floor: bool, clearance: float, mount: bool = False,
-                   others=()) -> str:
+                   others=(), hand=None, T_ee_palm=None) -> str:
     """MJCF of the arm (world = its base frame) beside the object's convex parts, optionally the floor, and
     other arms held at fixed configurations (``others``: ``(arm, T_obj_base)`` pairs; their joints follow the
-    planning arm's in ``qpos``).
+    planning arm's in ``qpos``), optionally with ``hand`` on its end-effector site (at ``T_ee_palm``; its
+    joints follow the arm's; its geoms always collide).
 
     Only the arm against the obstacles collides: arm geoms have contype 1 / conaffinity 0, object, floor and other
     arms' geoms contype 0 / conaffinity 1. Unless ``mount``, the last link (the hand's mount; the hand's own
@@ -183,6 +221,8 @@ def _arm_scene_xml(arm, obj, T_obj_base, *, floor: bool, clearance: float, mount
         if c is None:
             c = ET.SubElement(root, "contact")
         ET.SubElement(c, "exclude", body1="mrjax_floor", body2=links[0].get("name"))
+    if hand is not None:
+        _attach_hand(root, links, hand, np.eye(4) if T_ee_palm is None else T_ee_palm, 1, clearance)
     top = root.find("default")
     for k, (other, T_other) in enumerate(others):
         prefix = f"other{k}_"
@@ -208,10 +248,14 @@ class ArmScene:
         clearance: [m] a link closer than this to an obstacle counts as a collision.
         mount: the last link (the hand's mount) collides too (on an approach path, away from the grasp).
         others: ``(arm, q, T_obj_base)`` triples: other arms, fixed at ``q`` (every link an obstacle).
+        hand: an ``mrjax.models`` hand whose MJCF bodies ride on the end-effector site at ``T_ee_palm`` and
+            collide (whatever ``mount``), its joints at :meth:`set_hand`'s angles (default ``hand.q_open``);
+            None: the arm alone.
+        T_ee_palm: ``(4, 4)`` the palm in the end-effector site frame (default identity).
     """
 
     def __init__(self, arm, T_obj_base, obj, *, floor: bool = True, clearance: float = 0.0, mount: bool = False,
-                 others=()):
+                 others=(), hand=None, T_ee_palm=None):
         import mujoco
 
         T_ob = _as_T(T_obj_base, "T_obj_base")
@@ -228,14 +272,31 @@ class ArmScene:
                                  f"{o_q.shape}")
             fixed.append((o_arm, _as_T(o_T, f"others[{k}] T_obj_base"), o_q))
         self.arm, self.n, self.clearance = arm, arm.n_dof, float(clearance)
+        T_ep = None if T_ee_palm is None else _as_T(T_ee_palm, "T_ee_palm")
         self.model = mujoco.MjModel.from_xml_string(_arm_scene_xml(
             arm, obj, T_ob, floor=floor, clearance=float(clearance), mount=mount,
-            others=[(a, T) for a, T, _ in fixed]))
+            others=[(a, T) for a, T, _ in fixed], hand=hand, T_ee_palm=T_ep))
         self.data = mujoco.MjData(self.model)
+        self.hand = hand
         off = self.n
+        if hand is not None:
+            self._hand_adr = np.array([self.model.jnt_qposadr[mujoco.mj_name2id(
+                self.model, mujoco.mjtObj.mjOBJ_JOINT, "hand_" + j)] for j in hand.joint_names])
+            self.set_hand(hand.q_open)
+            off += len(hand.joint_names)
         for a, _, q in fixed:
             self.data.qpos[off: off + a.n_dof] = q
             off += a.n_dof
+
+    def set_hand(self, q_hand) -> None:
+        """Hold the hand's joints at ``q_hand`` (``(J,)``, e.g. ``hand.joints_for(preshape)``) from now on."""
+        if self.hand is None:
+            raise InputError("set_hand: this scene has no hand")
+        q_hand = np.asarray(q_hand, dtype=float)
+        if q_hand.shape != (len(self.hand.joint_names),) or not np.all(np.isfinite(q_hand)):
+            raise InputError(f"q_hand: expected finite angles of shape ({len(self.hand.joint_names)},), got "
+                             f"{q_hand.shape}")
+        self.data.qpos[self._hand_adr] = q_hand
 
     def __call__(self, q) -> np.ndarray:
         q = np.asarray(q, dtype=float)
@@ -380,7 +441,7 @@ class ApproachPaths:
 def approach_paths(grasps, arm, q_grasp, T_obj_base, obj, *, approach, T_ee_palm=None, standoff: float = 0.08,
                    q_home=None, floor: bool = True, clearance: float = 0.0, others=(), step: float = 0.3,
                    resolution: float = 0.05, max_iters: int = 1500, seed: int = 0, substeps: int = 4,
-                   line_tol: float = 0.01) -> ApproachPaths:
+                   line_tol: float = 0.01, hand=None) -> ApproachPaths:
     """Collision-free joint-space paths from ``q_home`` to each grasp's arm configuration (Ch. 6.2.2: "Collision
     at the arm links and object were taken into account while planning motions using a Rapidly Exploring Random
     Tree planner").
@@ -391,8 +452,11 @@ def approach_paths(grasps, arm, q_grasp, T_obj_base, obj, *, approach, T_ee_palm
     the palm must stay within ``line_tol`` of the line (8 points per step; a branch change fails the grasp). The pre-grasp configuration must clear the object, the floor
     and ``others`` with every link, the hand's mount included (:class:`ArmScene`); the final approach must clear
     them with the mount excluded (it ends in contact through the hand); and :func:`mrjax.planning.rrt_connect`
-    must join ``q_home`` to the pre-grasp configuration with every link clear. The hand's fingers are not part of
-    the arm scene.
+    must join ``q_home`` to the pre-grasp configuration with every link clear. With ``hand``, the hand rides on
+    the arm in its open pre-shape (``hand.joints_for(grasps.preshape)``, as the closing started from it) and must
+    be clear too, on the RRT path and on the final approach up to its last step (where the open hand meets the
+    object: the closing moved the palm in until a first contact); the final approach is checked with the mount
+    link excluded throughout (its capsule's end cap reaches past the end-effector site into the hand).
 
     Args:
         grasps: the :class:`mrjax.sim.GraspSet` (palm poses in the object frame).
@@ -409,6 +473,7 @@ def approach_paths(grasps, arm, q_grasp, T_obj_base, obj, *, approach, T_ee_palm
         step, resolution, max_iters, seed: :func:`mrjax.planning.rrt_connect`'s.
         substeps: IK steps of the final approach (>= 1).
         line_tol: [m] the palm's largest distance from the approach line during the final approach.
+        hand: the ``mrjax.models`` hand of the grasps (its geometry on the path), or None (the arm's links only).
 
     Raises:
         InputError: bad shapes, a non-positive ``standoff`` or ``line_tol``, ``substeps < 1``, a zero ``approach``, no default home for the arm, or a
@@ -447,10 +512,20 @@ def approach_paths(grasps, arm, q_grasp, T_obj_base, obj, *, approach, T_ee_palm
     q_home = np.asarray(q_home, dtype=float)
     if q_home.shape != (n,) or not np.all(np.isfinite(q_home)) or np.any(q_home < lo) or np.any(q_home > hi):
         raise InputError(f"q_home: expected finite ({n},) joint angles within the limits")
-    full = ArmScene(arm, T_ob, obj, floor=floor, clearance=clearance, mount=True, others=others)
+    full = ArmScene(arm, T_ob, obj, floor=floor, clearance=clearance, mount=True, others=others, hand=hand,
+                    T_ee_palm=T_ep)
     near = ArmScene(arm, T_ob, obj, floor=floor, clearance=clearance, mount=False, others=others)
+    # the final approach with the hand: the hand collides, the mount link not (its capsule's end cap reaches
+    # past the end-effector site into the hand's space)
+    hand_only = None if hand is None else ArmScene(arm, T_ob, obj, floor=floor, clearance=clearance, mount=False,
+                                                   others=others, hand=hand, T_ee_palm=T_ep)
     if full(q_home[None])[0]:
         raise InputError("q_home: the home configuration collides with the object, the floor or another arm")
+    pre = None
+    if hand is not None:
+        pre = np.asarray(grasps.preshape, dtype=float).reshape(G, -1)
+        if pre.shape[1] != hand.n_preshape:
+            raise InputError(f"hand: expected the grasps' hand ({pre.shape[1]} pre-shape values), got {hand.name!r}")
     has = np.all(np.isfinite(q_grasp), axis=1)
     reason = ["no grasp solution" if not h else "" for h in has]
     # the retreat: the palm backed off along its approach axis in `substeps` equal steps, each step's IK started
@@ -484,13 +559,23 @@ def approach_paths(grasps, arm, q_grasp, T_obj_base, obj, *, approach, T_ee_palm
         retreat[k][alive] = q[alive]
     q_pre = np.where(alive[:, None], retreat[-1], np.nan)
     paths = [None] * G
+    def approach_clear(g):
+        segs = [interpolate(retreat[k + 1, g], retreat[k, g], resolution) for k in range(substeps)]
+        if hand is None:  # the mount link excluded on the whole final approach
+            return not near(np.concatenate([sg[:-1] for sg in segs])[1:]).any()
+        # the open hand clear up to the last step, the last segment as at the grasp
+        early = [sg[:-1] for sg in segs[1:]]
+        return not ((early and hand_only(np.concatenate(early)).any()) or near(segs[0][1:-1]).any())
+
     for g in np.nonzero(has)[0]:
+        if hand is not None:
+            full.set_hand(hand.joints_for(pre[g]))
+            hand_only.set_hand(hand.joints_for(pre[g]))
         if not alive[g]:
             reason[g] = "pre-grasp unreachable"
         elif full(q_pre[g][None])[0]:
             reason[g] = "pre-grasp in collision"
-        elif near(np.concatenate([interpolate(retreat[k + 1, g], retreat[k, g], resolution)[:-1]
-                                  for k in range(substeps)])[1:]).any():
+        elif not approach_clear(g):
             reason[g] = "final approach in collision"
         else:
             plan = rrt_connect(full, q_home, q_pre[g], lo, hi, step=step, resolution=resolution,
