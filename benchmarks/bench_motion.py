@@ -4,8 +4,9 @@ Workload: the constraints experiment's set-up for Object 3 (the 1.9 kg table) at
 LWR4+ and a Jaco hand on a Jaco arm, 0.65 m from the object, 30 hypotheses per hand closed with MuJoCo C.
 Baseline: the reachability check alone in the same run (batched DLS IK from 32 starts per grasp, every converged
 start checked against the object and floor by MuJoCo C: ``grasp_reachability(obj=...)``). Compared: the approach
-paths of the reachable grasps (final-approach IK steps, pre-grasp checks, RRT-Connect from home with shortcuts).
-Also: MuJoCo C collision checks per second of one arm scene (``ArmScene``, the planner's collision test). CPU only:
+paths of the reachable grasps as the experiment plans them (the hand riding on the arm; final-approach IK steps,
+pre-grasp checks, RRT-Connect from home with shortcuts). Also: MuJoCo C collision checks per second of one arm
+scene with its hand (``ArmScene``, the planner's collision test). CPU only:
 MuJoCo C collision detection and numpy; one JAX IK kernel per arm (compiled before timing).
 """
 
@@ -37,9 +38,10 @@ def run(quick: bool) -> dict:
         t0 = time.perf_counter()
         reach, q = grasp_reachability(g, a, T, T_ee_palm=m, obj=o)
         t_reach = time.perf_counter() - t0
-        approach_paths(g, a, q, T, o, approach=tf.hand(h).approach_axis, T_ee_palm=m)  # compile the IK steps
+        hand = tf.hand(h)
+        approach_paths(g, a, q, T, o, approach=hand.approach_axis, T_ee_palm=m, hand=hand)  # compile the IK steps
         t0 = time.perf_counter()
-        ap = approach_paths(g, a, q, T, o, approach=tf.hand(h).approach_axis, T_ee_palm=m)
+        ap = approach_paths(g, a, q, T, o, approach=hand.approach_axis, T_ee_palm=m, hand=hand)
         t_path = time.perf_counter() - t0
         rows.append(dict(what=f"reachability, {h} on {a.name} (IK + collision checks)", size=f"{n} grasps",
                          dtype="float32", figure=t_reach, unit="s"))
@@ -48,13 +50,13 @@ def run(quick: bool) -> dict:
                          baseline=t_reach, ratio=t_path / t_reach))
         kinds = {r: ap.reason.count(r) for r in sorted(set(ap.reason))}
         notes.append(f"{h}: {int(reach.sum())} reachable, {int(ap.ok.sum())} with a path ({kinds})")
-        scene = ArmScene(a, T, o, mount=True)
+        scene = ArmScene(a, T, o, mount=True, hand=hand, T_ee_palm=m)
         rng = np.random.default_rng(0)
         qs = rng.uniform(np.asarray(a.q_min), np.asarray(a.q_max), size=(500 if quick else 5000, a.n_dof))
         t0 = time.perf_counter()
         scene(qs)
         dt = time.perf_counter() - t0
-        rows.append(dict(what=f"collision checks/s, {a.name} beside the object and floor (ArmScene, MuJoCo C)",
+        rows.append(dict(what=f"collision checks/s, {a.name} + {h} hand beside the object and floor (ArmScene, MuJoCo C)",
                          size=f"{len(qs)} random configurations", dtype="float64", figure=len(qs) / dt, unit="1/s"))
     return {"title": "Arm approach paths (mrjax.coordination.approach_paths, RRT-Connect)", "rows": rows,
             "notes": "; ".join(notes) + ". Second calls (the IK kernels compiled by a first call); ratio: the paths' time "

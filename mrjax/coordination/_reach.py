@@ -559,12 +559,13 @@ def approach_paths(grasps, arm, q_grasp, T_obj_base, obj, *, approach, T_ee_palm
         retreat[k][alive] = q[alive]
     q_pre = np.where(alive[:, None], retreat[-1], np.nan)
     paths = [None] * G
+
     def approach_clear(g):
         segs = [interpolate(retreat[k + 1, g], retreat[k, g], resolution) for k in range(substeps)]
         if hand is None:  # the mount link excluded on the whole final approach
             return not near(np.concatenate([sg[:-1] for sg in segs])[1:]).any()
-        # the open hand clear up to the last step, the last segment as at the grasp
-        early = [sg[:-1] for sg in segs[1:]]
+        # the open hand clear from the pre-grasp down to the last step (included), the last segment as at the grasp
+        early = [sg[:-1] for sg in segs[1:]] + [retreat[1, g][None]] if substeps > 1 else []
         return not ((early and hand_only(np.concatenate(early)).any()) or near(segs[0][1:-1]).any())
 
     for g in np.nonzero(has)[0]:
