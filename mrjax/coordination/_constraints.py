@@ -24,12 +24,13 @@ solutions (:func:`mrjax.coordination._reach.arms_collide`, ORed into the tables'
 solution of a grasp is the first collision-free one of the restarts; another solution could avoid an arm-arm
 collision that this one has. With ``paths=True`` (the default), as the dissertation planned its motions with an RRT
 ("Collision at the arm links and object were taken into account while planning motions"), a grasp also needs a
-collision-free path (:func:`mrjax.coordination.approach_paths`): from the arm's home (:data:`HOME`, arm up) by
-RRT-Connect to a pre-grasp pose 8 cm back along the hand's approach axis, every link clear (the hand's mount
-included) and the hand too (its MJCF on the arm, open in the grasp's pre-shape), then straight along the approach
-axis to the grasp (the open hand clear up to the last step); the robots grasp in order, so a pair also collides
-when the second robot's path passes through the first robot's arm at its grasp. Not modelled: the other robot's
-hand in that check (its arm's links only), the lift's closed-chain motion.
+collision-free path (:func:`mrjax.coordination.approach_paths`): from the arm's home
+(:data:`mrjax.coordination._reach.HOME`, arm up) by RRT-Connect to a pre-grasp pose 8 cm back along the hand's
+approach axis, every link clear (the hand's mount included) and the hand too (its MJCF on the arm, open in the
+grasp's pre-shape), then straight along the approach axis to the grasp (the open hand clear up to the last step);
+the robots grasp in order, so a pair also collides when the second robot's path passes through the first robot's arm
+at its grasp. Not modelled: the other robot's hand in that check (its arm's links only), the lift's closed-chain
+motion.
 """
 
 from __future__ import annotations
@@ -39,7 +40,6 @@ from typing import Sequence
 import numpy as np
 
 from mrjax._errors import InputError
-from mrjax.coordination._reach import HOME  # noqa: F401  (the arms' home, named in the docstring)
 
 #: arm and hand-mount offset [m] along the end-effector z axis, per hand
 MOUNTS = {"barrett": ("kuka_lwr4p", 0.084), "jaco": ("jaco", 0.0)}

@@ -141,9 +141,9 @@ def _in_contact(m, d, below: float) -> bool:
     return bool(d.ncon) and bool(np.any(d.contact.dist[: d.ncon] < below))
 
 
-def _attach_hand(root, links, hand, T_ee_palm, contype: int, clearance: float):
+def _attach_hand(root, links, hand, T_ee_palm, clearance: float):
     """Add ``hand``'s bodies (its MJCF's palm body, names prefixed ``hand_``) to the arm's last link at the
-    end-effector site times ``T_ee_palm``; its geoms collide like the mount (``contype``)."""
+    end-effector site times ``T_ee_palm``; its geoms collide with the obstacles (contype 1, conaffinity 0)."""
     import copy
     import xml.etree.ElementTree as ET
 
@@ -157,19 +157,14 @@ def _attach_hand(root, links, hand, T_ee_palm, contype: int, clearance: float):
         if "name" in el.attrib:
             el.set("name", "hand_" + el.get("name"))
         if el.tag == "geom":
-            el.set("contype", str(contype))
+            el.set("contype", "1")
             el.set("conaffinity", "0")
             el.set("margin", repr(float(clearance)))
         if el.tag == "joint" and el.get("range") is not None:
             el.set("limited", "true")
     site = next(st for st in links[-1].iter("site") if st.get("name") == "ee")
-    T_site = np.eye(4)
-    T_site[:3, 3] = [float(v) for v in site.get("pos", "0 0 0").split()]
-    w, x, y, z = [float(v) for v in site.get("quat", "1 0 0 0").split()]
-    from scipy.spatial.transform import Rotation
-
-    T_site[:3, :3] = Rotation.from_quat([x, y, z, w]).as_matrix()
-    T = T_site @ T_ee_palm
+    pose = [float(v) for v in site.get("pos", "0 0 0").split() + site.get("quat", "1 0 0 0").split()]
+    T = _pose_to_T(np.array([pose]))[0] @ T_ee_palm
     palm.set("pos", _fmt(T[:3, 3]))
     palm.set("quat", _fmt(_mat_to_quat(T[:3, :3])))
     hdef = hroot.find("default")
@@ -222,15 +217,9 @@ def _arm_scene_xml(arm, obj, T_obj_base, *, floor: bool, clearance: float, mount
             c = ET.SubElement(root, "contact")
         ET.SubElement(c, "exclude", body1="mrjax_floor", body2=links[0].get("name"))
     if hand is not None:
-        _attach_hand(root, links, hand, np.eye(4) if T_ee_palm is None else T_ee_palm, 1, clearance)
-    top = root.find("default")
+        _attach_hand(root, links, hand, np.eye(4) if T_ee_palm is None else T_ee_palm, clearance)
     for k, (other, T_other) in enumerate(others):
-        prefix = f"other{k}_"
-        default, base = _arm_bodies(other, prefix, T_bo @ np.asarray(T_other, float), 0, 1)
-        sub = ET.SubElement(top, "default", attrib={"class": prefix + "arm"})
-        sub.extend(list(default))
-        base.set("childclass", prefix + "arm")
-        root.find("worldbody").append(base)
+        _add_arm(root, other, f"other{k}_", T_bo @ np.asarray(T_other, float), 0, 1)
     return ET.tostring(root, encoding="unicode")
 
 
@@ -362,6 +351,18 @@ def _arm_bodies(arm, prefix: str, T_world_base: np.ndarray, contype: int, conaff
     return copy.deepcopy(root.find("default")), base
 
 
+def _add_arm(root, arm, prefix: str, T_world_base: np.ndarray, contype: int, conaffinity: int) -> None:
+    """Add ``arm`` (names prefixed, its defaults as class ``<prefix>arm``) to the MJCF ``root`` at
+    ``T_world_base``."""
+    import xml.etree.ElementTree as ET
+
+    default, base = _arm_bodies(arm, prefix, T_world_base, contype, conaffinity)
+    sub = ET.SubElement(root.find("default"), "default", attrib={"class": prefix + "arm"})
+    sub.extend(list(default))
+    base.set("childclass", prefix + "arm")
+    root.find("worldbody").append(base)
+
+
 def arms_collide(arm_a, q_a, T_obj_base_a, arm_b, q_b, T_obj_base_b) -> np.ndarray:
     """Which pairs of configurations of two arms make their links intersect: ``(K_a, K_b)`` bool.
 
@@ -391,14 +392,10 @@ def arms_collide(arm_a, q_a, T_obj_base_a, arm_b, q_b, T_obj_base_b) -> np.ndarr
     Ta, Tb = _as_T(T_obj_base_a, "T_obj_base_a"), _as_T(T_obj_base_b, "T_obj_base_b")
     root = ET.Element("mujoco", model="two_arms")
     ET.SubElement(root, "compiler", angle="radian", autolimits="true")
-    top = ET.SubElement(root, "default")
-    wb = ET.SubElement(root, "worldbody")
+    ET.SubElement(root, "default")
+    ET.SubElement(root, "worldbody")
     for prefix, arm, T, ct, ca in (("a_", arm_a, Ta, 1, 0), ("b_", arm_b, Tb, 0, 1)):
-        default, base = _arm_bodies(arm, prefix, T, ct, ca)
-        sub = ET.SubElement(top, "default", attrib={"class": prefix + "arm"})
-        sub.extend(list(default))
-        base.set("childclass", prefix + "arm")
-        wb.append(base)
+        _add_arm(root, arm, prefix, T, ct, ca)
     m = mujoco.MjModel.from_xml_string(ET.tostring(root, encoding="unicode"))
     d = mujoco.MjData(m)
     na = arm_a.n_dof
@@ -448,15 +445,16 @@ def approach_paths(grasps, arm, q_grasp, T_obj_base, obj, *, approach, T_ee_palm
 
     Per grasp: the final approach is the palm's straight line along the hand's approach axis, from the pre-grasp
     pose ``standoff`` back to the grasp, in ``substeps`` IK steps (:func:`mrjax.kinematics.ik_dls`, each started
-    from the previous step's solution, the first from the grasp's); the joints move linearly between steps, and
-    the palm must stay within ``line_tol`` of the line (8 points per step; a branch change fails the grasp). The pre-grasp configuration must clear the object, the floor
-    and ``others`` with every link, the hand's mount included (:class:`ArmScene`); the final approach must clear
-    them with the mount excluded (it ends in contact through the hand); and :func:`mrjax.planning.rrt_connect`
-    must join ``q_home`` to the pre-grasp configuration with every link clear. With ``hand``, the hand rides on
-    the arm in its open pre-shape (``hand.joints_for(grasps.preshape)``, as the closing started from it) and must
-    be clear too, on the RRT path and on the final approach up to its last step (where the open hand meets the
-    object: the closing moved the palm in until a first contact); the final approach is checked with the mount
-    link excluded throughout (its capsule's end cap reaches past the end-effector site into the hand).
+    from the previous step's solution, the first from the grasp's); the joints move linearly between steps, and the
+    palm must stay within ``line_tol`` of the line (8 points per step; a branch change fails the grasp). The
+    pre-grasp configuration must clear the object, the floor and ``others`` with every link, the hand's mount
+    included (:class:`ArmScene`); the final approach must clear them with the mount excluded (it ends in contact
+    through the hand); and :func:`mrjax.planning.rrt_connect` must join ``q_home`` to the pre-grasp configuration
+    with every link clear. With ``hand``, the hand rides on the arm in its open pre-shape
+    (``hand.joints_for(grasps.preshape)``, as the closing started from it) and must be clear too, on the RRT path
+    and on the final approach up to its last step (where the open hand meets the object: the closing moved the palm
+    in until a first contact); the final approach is checked with the mount link excluded throughout (its capsule's
+    end cap reaches past the end-effector site into the hand).
 
     Args:
         grasps: the :class:`mrjax.sim.GraspSet` (palm poses in the object frame).
@@ -476,8 +474,8 @@ def approach_paths(grasps, arm, q_grasp, T_obj_base, obj, *, approach, T_ee_palm
         hand: the ``mrjax.models`` hand of the grasps (its geometry on the path), or None (the arm's links only).
 
     Raises:
-        InputError: bad shapes, a non-positive ``standoff`` or ``line_tol``, ``substeps < 1``, a zero ``approach``, no default home for the arm, or a
-            home configuration in collision.
+        InputError: bad shapes, a non-positive ``standoff`` or ``line_tol``, ``substeps < 1``, a zero
+            ``approach``, no default home for the arm, or a home configuration in collision.
     """
     import jax.numpy as jnp
 
@@ -594,18 +592,18 @@ def path_collisions(arm_a, q_a, T_obj_base_a, arm_b, paths_b, T_obj_base_b, *, r
     """Which of arm b's approach paths pass through arm a standing at its grasps: ``(G_a, G_b)`` bool (sequential
     execution: a grasps first, then b moves in).
 
-    Every edge of each path in ``paths_b`` is checked at ``resolution`` (:func:`mrjax.planning._motion.interpolate`)
+    Every edge of each path in ``paths_b`` is checked at ``resolution`` (:func:`mrjax.planning.densify`)
     against arm a at each row of ``q_a`` by :func:`arms_collide`. A NaN row of ``q_a`` or a None path collides with
     nothing (those grasps are unreachable anyway).
     """
-    from mrjax.planning._motion import interpolate
+    from mrjax.planning import densify
 
     q_a = np.asarray(q_a, dtype=float)
     dense, owner = [], []
     for j, p in enumerate(paths_b):
         if p is None:
             continue
-        pts = np.concatenate([interpolate(p[k], p[k + 1], resolution)[:-1] for k in range(len(p) - 1)] + [p[-1:]])
+        pts = densify(p, resolution)
         dense.append(pts)
         owner.append(np.full(len(pts), j))
     out = np.zeros((len(q_a), len(paths_b)), dtype=bool)

@@ -8,9 +8,9 @@
 """
 
 from mrjax.planning._hypotheses import Hypotheses
-from mrjax.planning._motion import MotionPlan, interpolate, path_length, rrt_connect, shortcut
+from mrjax.planning._motion import MotionPlan, densify, interpolate, path_length, rrt_connect, shortcut
 from mrjax.planning._path import path_directions, path_planner
 from mrjax.planning._primitive import decompose, primitive_candidates, primitive_planner
 
 __all__ = ["Hypotheses", "path_planner", "path_directions", "primitive_planner", "primitive_candidates", "decompose",
-           "rrt_connect", "shortcut", "MotionPlan", "interpolate", "path_length"]
+           "rrt_connect", "shortcut", "MotionPlan", "interpolate", "densify", "path_length"]

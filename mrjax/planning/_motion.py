@@ -58,6 +58,13 @@ def interpolate(a: np.ndarray, b: np.ndarray, resolution: float) -> np.ndarray:
     return a[None] + t * (b - a)[None]
 
 
+def densify(path: np.ndarray, resolution: float) -> np.ndarray:
+    """Every configuration a ``(P, n)`` path's edges are checked at: :func:`interpolate` of each edge, joined
+    (each waypoint once), ``(M, n)``."""
+    path = np.asarray(path, float)
+    return np.concatenate([interpolate(a, b, resolution)[:-1] for a, b in zip(path[:-1], path[1:])] + [path[-1:]])
+
+
 def path_length(path: np.ndarray) -> float:
     """Euclidean joint-space length of a ``(P, n)`` path [rad]."""
     path = np.asarray(path, float)
