@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from mrjax import control as mc
+from mrjax import InputError
 from mrjax import kinematics as mk
 from mrjax.control._controller import TRACE_COUNT
 
@@ -156,3 +157,93 @@ def test_step_vector_forms_equal_the_public_projector_forms():
         ref_np = q1 + J2N1_p @ (np.asarray(v_a) - Jaf @ q1) + N1 @ np.where(s, r, 0.0) + N12 @ np.where(s, 0.0, r)
         got = _hierarchical(J_r, v_r, J_af, v_a, rep, hierarchy="strict", same_level=same, **kw)
         np.testing.assert_allclose(np.asarray(got), ref_np, atol=1e-9)
+
+
+def _Rz4(a):
+    c, s = np.cos(a), np.sin(a)
+    T = np.eye(4)
+    T[:2, :2] = [[c, -s], [s, c]]
+    return T
+
+
+def test_pose_error_orientation_against_scipy_rotvec():
+    """(7.20)'s orientation part: "rotvec" is scipy's rotation vector of R_d R^T (angles up to pi), "sin" its r sin(theta)."""
+    from scipy.spatial.transform import Rotation
+
+    rng = np.random.default_rng(3)
+    rots = Rotation.random(400, random_state=4)
+    R_d = Rotation.random(400, random_state=5)
+    T, T_d = np.tile(np.eye(4), (400, 1, 1)), np.tile(np.eye(4), (400, 1, 1))
+    T[:, :3, :3], T_d[:, :3, :3] = rots.as_matrix(), R_d.as_matrix()
+    T[:, :3, 3], T_d[:, :3, 3] = rng.standard_normal((400, 3)), rng.standard_normal((400, 3))
+    rel = R_d * rots.inv()
+    ref_vec = rel.as_rotvec()
+    theta = np.linalg.norm(ref_vec, axis=1)
+    e_rv = np.asarray(jax.vmap(lambda a, b: mc.pose_error(a, b, "rotvec"))(jnp.asarray(T_d), jnp.asarray(T)))
+    e_sin = np.asarray(jax.vmap(lambda a, b: mc.pose_error(a, b, "sin"))(jnp.asarray(T_d), jnp.asarray(T)))
+    np.testing.assert_allclose(e_rv[:, :3], T_d[:, :3, 3] - T[:, :3, 3], atol=1e-12)
+    far = theta < np.pi - 1e-6  # at pi the axis's sign is a convention
+    np.testing.assert_allclose(e_rv[far, 3:], ref_vec[far], atol=1e-9)
+    np.testing.assert_allclose(e_sin[:, 3:], ref_vec * (np.sin(theta) / theta)[:, None], atol=1e-9)
+    # exactly pi about z: rotvec keeps |e_o| = pi, sin gives 0
+    e_pi = mc.pose_error(jnp.asarray(_Rz4(np.pi)), jnp.eye(4), "rotvec")
+    np.testing.assert_allclose(np.abs(np.asarray(e_pi[3:])), [0, 0, np.pi], atol=1e-12)
+    np.testing.assert_allclose(np.asarray(mc.pose_error(jnp.asarray(_Rz4(np.pi)), jnp.eye(4), "sin")), 0, atol=1e-12)
+    with pytest.raises(InputError, match="orientation_error"):
+        mc.pose_error(jnp.eye(4), jnp.eye(4), "euler")
+
+
+def test_pose_error_gradient_finite_at_zero_error_and_matches_fd():
+    """d e_o / d(angle) through the log map: finite at theta = 0 (the cases start there) and equal to central differences."""
+    T = jnp.asarray(_Rz4(0.3))
+
+    def f(a, kind):
+        c, s = jnp.cos(a), jnp.sin(a)
+        R = jnp.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+        T_d = jnp.eye(4).at[:3, :3].set(R @ T[:3, :3])
+        return mc.pose_error(T_d, T, kind)[5]
+
+    for a in (0.0, 1e-9, 0.7, 2.9):
+        for kind, exact in (("rotvec", 1.0), ("sin", np.cos(a))):
+            g = float(jax.grad(f)(jnp.asarray(a), kind))
+            h = 1e-6
+            fd = (float(f(jnp.asarray(a + h), kind)) - float(f(jnp.asarray(a - h), kind))) / (2 * h)
+            assert np.isfinite(g)
+            assert abs(g - fd) < 1e-6 and abs(g - exact) < 1e-8, (kind, a, g, fd)
+
+
+@pytest.mark.parametrize("delta", [2.5, np.pi])
+def test_large_relative_rotation_follows_the_closed_loop_law(delta):
+    """Planar Case I, A held still, B's relative orientation commanded delta about z away.
+
+    The planar relative angle is linear in q, so with the relative task (priority 1) met exactly
+    each Euler step gives theta_{n+1} = theta_n - dt k_R e(theta_n): e = theta (rotvec) decays
+    as (1 - k dt)^n even from pi; e = sin(theta) ("sin") crawls away from 2.5 rad and never
+    leaves pi (the reference's orientation is never reached).
+    """
+    from mrjax.control._rollout import rollout
+
+    for kind in ("rotvec", "sin"):
+        case = mc.planar_case("I", duration=0.3, dt=0.01, avoidance=False, orientation_error=kind)
+        r0 = case.reference_at(0)
+        refs = jdc.replace(
+            case.references,
+            T_ae_be=jnp.broadcast_to(r0.T_ae_be @ jnp.asarray(_Rz4(delta)), case.references.T_ae_be.shape),
+            T_ba_ae=jnp.broadcast_to(r0.T_ba_ae, case.references.T_ba_ae.shape),
+            v_ba_ae=jnp.zeros_like(case.references.v_ba_ae),
+        )
+        out = rollout(case.params, case.system, case.q0, refs, dt=case.dt)
+        assert not bool(out.info.fault.any())
+        e = np.asarray(out.info.e_r[:, 5])
+        kdt = float(case.params.K_R[5]) * case.dt
+        theta = [delta]
+        for _ in range(len(e) - 1):
+            theta.append(theta[-1] - kdt * (theta[-1] if kind == "rotvec" else np.sin(theta[-1])))
+        theta = np.asarray(theta)
+        if kind == "rotvec":
+            np.testing.assert_allclose(np.abs(e), delta * (1 - kdt) ** np.arange(len(e)), atol=1e-9)
+        else:
+            np.testing.assert_allclose(e, np.sin(theta), atol=1e-9)
+            # after 0.3 s: rotvec 2.5 * 0.9^29 = 0.12 rad off, sin 0.32 rad (from pi: never moved)
+            assert theta[-1] > 2.5 * delta * (1 - kdt) ** (len(e) - 1)
+            assert (theta[-1] == np.pi) == (delta == np.pi)

@@ -18,6 +18,7 @@ import numpy as np
 
 from mrjax._errors import InputError
 from mrjax.control._controller import (
+    ORIENTATION_ERRORS,
     ROWS_ALL,
     ControlParams,
     DualArm,
@@ -123,6 +124,7 @@ def planar_case(
     rule: str = "per_arm",
     activation: str = "tanh",
     hierarchy: str = "strict",
+    orientation_error: str = "rotvec",
     avoidance: bool = True,
     dt: float = 0.01,
     duration: float = 100.0,
@@ -148,6 +150,7 @@ def planar_case(
             ``"coupled"`` (Case III gets I_AB, the cure of Ch. 8.3.2).
         activation: ``"tanh"`` (8.5) or ``"binary"`` (the related-work baseline).
         hierarchy: ``"strict"`` or ``"additive"`` (see :func:`hierarchical_velocity`).
+        orientation_error: ``"rotvec"`` or ``"sin"`` (see :func:`mrjax.control.pose_error`).
         avoidance: False sets H = 0 (the "without joint-limit avoidance" runs).
         dt, duration: sample time and length (s).
 
@@ -158,6 +161,8 @@ def planar_case(
 
     if name not in PLANAR_CASES:
         raise InputError(f"name: expected one of {PLANAR_CASES}, got {name!r}")
+    if orientation_error not in ORIENTATION_ERRORS:
+        raise InputError(f"orientation_error: expected one of {ORIENTATION_ERRORS}, got {orientation_error!r}")
     dtype = dtype or jnp.result_type(float)
     arm = mk.load_arm("planar3")
     phi_a, phi_b = math.pi / 3, math.pi / 6
@@ -189,6 +194,7 @@ def planar_case(
         null_b=proj in ("P_AB", "P_IB"),
         activation=activation,
         hierarchy=hierarchy,
+        orientation_error=orientation_error,
     )
     speed = 0.01
     n = int(round(duration / dt))
@@ -221,6 +227,7 @@ def dual_arm_case(
     *,
     activation: str = "tanh",
     hierarchy: str = "strict",
+    orientation_error: str = "rotvec",
     dt: float = 0.01,
     period: float = 20.0,
     revolutions: float = 1.0,
@@ -243,7 +250,7 @@ def dual_arm_case(
 
     Args:
         name: ``"A"``, ``"B"``, ``"C"`` or ``"D"``.
-        activation, hierarchy: as :func:`planar_case`.
+        activation, hierarchy, orientation_error: as :func:`planar_case`.
         dt: sample time (s); period: seconds per revolution; revolutions: how many.
 
     Returns:
@@ -253,6 +260,8 @@ def dual_arm_case(
 
     if name not in DUAL_ARM_CASES:
         raise InputError(f"name: expected one of {DUAL_ARM_CASES}, got {name!r}")
+    if orientation_error not in ORIENTATION_ERRORS:
+        raise InputError(f"orientation_error: expected one of {ORIENTATION_ERRORS}, got {orientation_error!r}")
     dtype = dtype or jnp.result_type(float)
     jaco, lwr = mk.load_arm("jaco"), mk.load_arm("kuka_lwr4p")
     T_wa = np.eye(4)
@@ -287,6 +296,7 @@ def dual_arm_case(
         null_b=True,
         activation=activation,
         hierarchy=hierarchy,
+        orientation_error=orientation_error,
     )
     r = 0.04
     n = int(round(period * revolutions / dt))

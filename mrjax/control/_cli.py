@@ -18,6 +18,8 @@ def register(subparsers) -> None:
     c.add_argument("name", choices=["I", "II", "III", "A", "B", "C", "D"])
     c.add_argument("--out", default="control_out", help="output folder (metrics.json and PNGs)")
     c.add_argument("--hierarchy", default="strict", choices=["strict", "additive"])
+    c.add_argument("--orientation-error", default="rotvec", choices=["rotvec", "sin"],
+                   help="orientation part of the pose errors (7.20): rotation vector (default) or r sin(theta)")
     c.add_argument("--x64", action="store_true", help="run in float64")
     c.add_argument("--no-plots", action="store_true")
     c.set_defaults(func=_case)
@@ -125,7 +127,7 @@ def _case(args: argparse.Namespace) -> int:
     out = Path(args.out)
     name = args.name
     planar = name in mc.PLANAR_CASES
-    kw = {"hierarchy": args.hierarchy}
+    kw = {"hierarchy": args.hierarchy, "orientation_error": args.orientation_error}
     runs, metrics = {}, {}
     case = _build(name, **kw)
     runs["with avoidance"] = run_case(case)

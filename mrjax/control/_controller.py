@@ -20,6 +20,7 @@ import jax_dataclasses as jdc
 import numpy as np
 
 from mrjax._errors import InputError
+from mrjax.kinematics._so3 import log_so3
 from mrjax.control._activation import repulsive_velocity
 from mrjax.control._linalg import damped_pinv, sv_damping
 from mrjax._precision import full_precision
@@ -35,7 +36,7 @@ __all__ = [
     "binary_switching_velocity",
     "hierarchical_velocity",
     "joint_limit_projector",
-    
+    "pose_error",
     "step",
     "default_params",
 ]
@@ -116,6 +117,13 @@ class DualArm:
             activation switching a joint-space task, :func:`binary_switching_velocity`).
         hierarchy: ``"strict"`` (default) or ``"additive"`` ((8.6) as printed); see
             :func:`hierarchical_velocity`.
+        orientation_error: how the orientation part of the errors e_R, e (7.20) is formed
+            from the rotation ``R_d R^T`` between desired and measured orientation:
+            ``"rotvec"`` (default) its rotation vector θ r, which is φ_d - φ (wrapped to
+            (-π, π]) for rotations about one axis, as in the planar cases of Ch. 8, and
+            stays nonzero up to θ = π; ``"sin"`` the vee of its skew part, r sin θ, the
+            earlier CLIK error, equal to first order but vanishing again at θ = π (an
+            upside-down hand gets no orientation feedback). See :func:`pose_error`.
     """
 
     arm_a: object
@@ -132,6 +140,7 @@ class DualArm:
     null_b: jdc.Static[bool]
     activation: jdc.Static[str] = "tanh"
     hierarchy: jdc.Static[str] = "strict"
+    orientation_error: jdc.Static[str] = "rotvec"
 
     @property
     def projector(self) -> str:
@@ -194,26 +203,42 @@ def choose_projector(
     return {(True, True): "P_AB", (False, True): "P_IB", (True, False): "P_IA", (False, False): "I_AB"}[(pa, pb)]
 
 
+ORIENTATION_ERRORS = ("rotvec", "sin")
+
+
 def _skew_vee(M):
     return 0.5 * jnp.stack([M[2, 1] - M[1, 2], M[0, 2] - M[2, 0], M[1, 0] - M[0, 1]])
 
 
-def _pose_error(T_des: jax.Array, T: jax.Array) -> jax.Array:
-    """Pose error [p_d - p; e_o] of (7.20), both poses in the same frame.
+def pose_error(T_des: jax.Array, T: jax.Array, orientation: str = "rotvec") -> jax.Array:
+    """Pose error e = x_d - x of (7.20), ``[p_d - p; e_o]``, both poses in the same frame.
 
-    The orientation error is e_o = vee(skew(R_d R^T)) = r sin(theta) (the axis-angle error
-    used in CLIK): smooth everywhere, equal to the rotation vector to first order, and
-    consistent with an angular velocity expressed in the same frame.
+    (7.20) subtracts minimal orientations φ_d - φ; for the planar arms of Ch. 8 that is the
+    angle about z. In 3-D the orientation part is taken from ``R_e = R_d R^T``:
+
+    * ``"rotvec"``: ``e_o = log(R_e) = θ r`` (the rotation vector, |e_o| ≤ π), exactly
+      φ_d - φ wrapped to (-π, π] for rotations about one fixed axis and nonzero for every
+      θ > 0. It is differentiable everywhere except at θ = π, where the axis's sign
+      flips; its gradient at θ = 0 is finite.
+    * ``"sin"``: ``e_o = vee(skew(R_e)) = r sin θ`` (Siciliano et al.'s CLIK error), smooth
+      everywhere and equal to the rotation vector to first order, but it shrinks again
+      past θ = π/2 and vanishes at θ = π.
+
+    Both are consistent with an angular velocity in the poses' frame.
 
     Args:
         T_des, T: ``(4, 4)`` homogeneous transforms.
+        orientation: ``"rotvec"`` or ``"sin"`` (static).
 
     Returns:
         ``(6,)`` error (m, rad).
     """
+    if orientation not in ORIENTATION_ERRORS:
+        raise InputError(f"orientation_error: expected one of {ORIENTATION_ERRORS}, got {orientation!r}")
     dp = T_des[:3, 3] - T[:3, 3]
     R_e = T_des[:3, :3] @ T[:3, :3].T
-    return jnp.concatenate([dp, _skew_vee(R_e)])
+    e_o = log_so3(R_e) if orientation == "rotvec" else _skew_vee(R_e)
+    return jnp.concatenate([dp, e_o])
 
 
 def joint_limit_projector(J_a, J_b, *, null_a: bool, null_b: bool, sv_eps, lam_max):
@@ -411,8 +436,8 @@ def step(params: ControlParams, state: ControlState, reference: Reference, *, sy
     ref = jax.tree_util.tree_map(lambda x: jnp.where(jnp.isfinite(x), x, jnp.zeros_like(x)), reference)
     q_a, q_b = q[:n_a], q[n_a:]
     T_ba_ae, J_a, J_b, T_ae_be, J_r_full = _dual_kinematics(system, q_a, q_b)
-    e_r = _pose_error(ref.T_ae_be, T_ae_be)
-    e_a = _pose_error(ref.T_ba_ae, T_ba_ae)
+    e_r = pose_error(ref.T_ae_be, T_ae_be, system.orientation_error)
+    e_a = pose_error(ref.T_ba_ae, T_ba_ae, system.orientation_error)
 
     rr, ra, rb = (np.asarray(r, dtype=np.int32) for r in (system.rows_r, system.rows_a, system.rows_b))
     sv_eps, lam_max = params.sv_eps, params.lam_max

@@ -83,11 +83,15 @@ def log_so3(R):
     """``(..., 3, 3) -> (..., 3)`` rotation vector ``φ`` with ``exp([φ]×) = R``, ``|φ| <= π``."""
     q = matrix_to_quat(R)
     w, v = q[..., 0], q[..., 1:]
-    s = jnp.linalg.norm(v, axis=-1)
-    small = s < jnp.sqrt(_eps(R))
+    s2 = jnp.sum(v * v, -1)
+    small = s2 < _eps(R)
+    # the norm only where it is away from 0: its derivative there is finite (at the identity the
+    # plain norm's is 0/0 and would make every gradient through the log map NaN)
+    s = jnp.sqrt(jnp.where(small, 1.0, s2))
     theta = 2 * jnp.arctan2(s, w)
-    # θ / s → 2 / w as s → 0 (w → 1)
-    scale = jnp.where(small, 2.0 / w, theta / jnp.where(small, 1.0, s))
+    # θ / s = 2 atan(s / w) / s = (2 / w) (1 - s² / (3 w²) + ...) as s → 0 (w → 1)
+    w_safe = jnp.where(small, w, 1.0)
+    scale = jnp.where(small, (2.0 / w_safe) * (1.0 - s2 / (3.0 * w_safe * w_safe)), theta / s)
     return scale[..., None] * v
 
 
