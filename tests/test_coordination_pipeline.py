@@ -244,11 +244,19 @@ def test_constraints_experiment_filters_unreachable_grasps(provider, tmp_path):
         from mrjax.coordination._reach import arms_collide, path_collisions
 
         _, counts_x, extra = arm_pair_collisions(obj, ["barrett", "jaco"], gs, yaw_deg=p["yaw_deg"])
-        _, masks, qs, arms, bases, aps = _reach(obj, ["barrett", "jaco"], gs, p["yaw_deg"], 0.65, True, True)
+        _, masks, qs, arms, bases, aps, hands = _reach(obj, ["barrett", "jaco"], gs, p["yaw_deg"], 0.65, True, True)
         assert counts_x == counts_c and p["arm_pair_collisions"] == int(extra[(0, 1)].sum())
-        at_grasp = arms_collide(arms[0], qs[0], bases[0], arms[1], qs[1], bases[1])
-        np.testing.assert_array_equal(
-            extra[(0, 1)], at_grasp | path_collisions(arms[0], qs[0], bases[0], arms[1], aps[1].paths, bases[1]))
+        # each closed hand on its arm at the grasp; the second robot's open hand on its path
+        h0, h1 = hands
+        assert h0["hand"].name == "barrett" and h1["hand"].name == "jaco"
+        np.testing.assert_array_equal(h0["closed"], np.asarray(gs[0].joints))
+        np.testing.assert_array_equal(h1["open"], h1["hand"].joints_for(np.asarray(gs[1].preshape)))
+        kw = dict(hand_a=h0["hand"], q_hand_a=h0["closed"], T_ee_palm_a=h0["T_ee_palm"], hand_b=h1["hand"],
+                  T_ee_palm_b=h1["T_ee_palm"])
+        at_grasp = arms_collide(arms[0], qs[0], bases[0], arms[1], qs[1], bases[1], q_hand_b=h1["closed"], **kw)
+        on_path = path_collisions(arms[0], qs[0], bases[0], arms[1], aps[1].paths, bases[1], q_hand_b=h1["open"],
+                                  **kw)
+        np.testing.assert_array_equal(extra[(0, 1)], at_grasp | on_path)
         assert not extra[(0, 1)][~masks[0]].any() and not extra[(0, 1)][:, ~masks[1]].any()
         np.testing.assert_array_equal(masks[1], aps[1].ok & np.asarray(sets_n[1].ok))
     with pytest.raises(InputError, match="hands"):

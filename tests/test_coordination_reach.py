@@ -392,8 +392,8 @@ def test_path_collisions_mark_paths_through_the_other_arm():
 
 @pytest.mark.parametrize("hand_name", ["jaco", "barrett"])
 def test_arm_scene_hand_matches_the_hand_placed_by_forward_kinematics(hand_name):
-    """The hand that rides on the arm in ArmScene collides exactly where the hand's own MJCF, its mocap palm put
-    at the palm pose of mrjax FK (base @ T_base_ee @ T_ee_palm), hits the box (MuJoCo C on a separate hand-only
+    """The hand that rides on the arm in ArmScene collides exactly where the hand's own MJCF, its palm put (on a
+    free joint) at the palm pose of mrjax FK (base @ T_base_ee @ T_ee_palm), hits the box (MuJoCo C on a separate hand-only
     scene, pre-shape joints set); the arm's links (mount excluded) by arm_collisions."""
     import mujoco
     import jax.numpy as jnp
@@ -423,6 +423,9 @@ def test_arm_scene_hand_matches_the_hand_placed_by_forward_kinematics(hand_name)
     import xml.etree.ElementTree as ET
 
     root = ET.parse(hand.xml_path).getroot()
+    palm = root.find("worldbody").find("body")
+    palm.attrib.pop("mocap")  # a mocap body is static: MuJoCo would skip the palm's contacts with the world's box
+    palm.insert(0, ET.Element("freejoint", name="ref_free"))
     ET.SubElement(root.find("worldbody"), "geom", name="ref_box", type="box", size=" ".join(repr(float(v)) for v in h),
                   pos=f"0 0 {float(h[2])!r}", contype="0", conaffinity="1")
     m = mujoco.MjModel.from_xml_string(ET.tostring(root, encoding="unicode"))
@@ -432,9 +435,10 @@ def test_arm_scene_hand_matches_the_hand_placed_by_forward_kinematics(hand_name)
     T_palm = T_obj_base[None] @ np.asarray(mk.forward_kinematics(arm, jnp.asarray(q))) @ T_ep[None]
     box_id = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "ref_box")
     ref = np.zeros(len(q), bool)
+    adr = m.jnt_qposadr[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, "ref_free")]
     for k in range(len(q)):
-        d.mocap_pos[0] = T_palm[k, :3, 3]
-        d.mocap_quat[0] = Rot.from_matrix(T_palm[k, :3, :3]).as_quat()[[3, 0, 1, 2]]
+        d.qpos[adr: adr + 3] = T_palm[k, :3, 3]
+        d.qpos[adr + 3: adr + 7] = Rot.from_matrix(T_palm[k, :3, :3]).as_quat()[[3, 0, 1, 2]]
         mujoco.mj_kinematics(m, d)
         mujoco.mj_collision(m, d)
         ref[k] = any(box_id in (c.geom1, c.geom2) and c.dist < 0 for c in d.contact[: d.ncon])
@@ -444,3 +448,142 @@ def test_arm_scene_hand_matches_the_hand_placed_by_forward_kinematics(hand_name)
         scene.set_hand(np.zeros(len(q_hand) + 1))
     with pytest.raises(InputError, match="no hand"):
         ArmScene(arm, T_obj_base, obj).set_hand(q_hand)
+
+
+def _palms(arm, q, T_base, T_ep):
+    import jax.numpy as jnp
+
+    return T_base[None] @ np.asarray(mk.forward_kinematics(arm, jnp.asarray(q))) @ T_ep[None]
+
+
+def _palm_set(T, joints, name):
+    G = len(T)
+    poses = np.concatenate([T[:, :3, 3], Rotation.from_matrix(T[:, :3, :3]).as_quat()[:, [3, 0, 1, 2]]], 1)
+    cs = ContactSet.create(np.zeros((G, 1, 3)), np.tile([0, 0, 1.0], (G, 1, 1)), 1.0)
+    return GraspSet(poses=poses, joints=np.asarray(joints), contacts=cs, preshape=np.zeros((G, 0)),
+                    ok=np.ones(G, bool), embodiment=name)
+
+
+def _hand_vs_capsules(hand, T_palm, q_hand, caps):
+    """Independent reference: the hand's own MJCF, its palm on a free joint at ``T_palm`` and joints ``q_hand``,
+    among capsules (mrjax FK + published radii; ``caps[j]`` one configuration of the other arm): per j the
+    smallest signed distance (MuJoCo C, margin 4 mm; inf: farther)."""
+    import xml.etree.ElementTree as ET
+
+    root = ET.parse(hand.xml_path).getroot()
+    wb = root.find("worldbody")
+    palm = wb.find("body")
+    palm.attrib.pop("mocap")
+    palm.insert(0, ET.Element("freejoint", name="ref_free"))
+    for j, cj in enumerate(caps):
+        for k, (p0, p1, r) in enumerate(cj):
+            shape = (dict(type="sphere", pos=" ".join(map(repr, map(float, p0)))) if np.linalg.norm(p1 - p0) < 1e-9
+                     else dict(type="capsule", fromto=" ".join(map(repr, map(float, np.concatenate([p0, p1]))))))
+            ET.SubElement(wb, "geom", name=f"cap{j}_{k}", size=repr(float(r)), contype="0", conaffinity="1",
+                          margin="0.004", **shape)
+    m = mujoco.MjModel.from_xml_string(ET.tostring(root, encoding="unicode"))
+    d = mujoco.MjData(m)
+    for k, name in enumerate(hand.joint_names):
+        d.qpos[m.jnt_qposadr[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, name)]] = q_hand[k]
+    adr = m.jnt_qposadr[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, "ref_free")]
+    d.qpos[adr: adr + 3] = T_palm[:3, 3]
+    d.qpos[adr + 3: adr + 7] = Rotation.from_matrix(T_palm[:3, :3]).as_quat()[[3, 0, 1, 2]]
+    mujoco.mj_kinematics(m, d)
+    mujoco.mj_collision(m, d)
+    out = np.full(len(caps), np.inf)
+    for c in d.contact[: d.ncon]:
+        for g in (c.geom1, c.geom2):
+            name = mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_GEOM, g) or ""
+            if name.startswith("cap"):
+                j = int(name[3:].split("_")[0])
+                out[j] = min(out[j], c.dist)
+    return out
+
+
+@pytest.fixture(scope="module")
+def facing_robots():
+    """A Jaco (+ Jaco hand) and an LWR4+ (+ Barrett) 1.3 m apart, their palms solved by IK to random poses near
+    a common point, approach axes towards each other, hands at random pre-shapes: hands often touch, arms not."""
+    from mrjax import models
+    from mrjax.coordination._constraints import MOUNTS
+    from mrjax.coordination._reach import grasp_reachability
+
+    rng = np.random.default_rng(5)
+    out = {}
+    for key, hand_name, x_base, sign in (("a", "jaco", -0.5, 1.0), ("b", "barrett", 0.8, -1.0)):
+        hand = models.load_hand(hand_name)
+        arm = mk.load_arm(MOUNTS[hand_name][0])
+        T_ep = np.eye(4)
+        T_ep[2, 3] = MOUNTS[hand_name][1]
+        T_base = np.eye(4) if sign > 0 else np.diag([-1.0, -1.0, 1.0, 1.0])
+        T_base[0, 3] = x_base
+        T = np.tile(np.eye(4), (24, 1, 1))
+        for k in range(24):
+            z = np.array([sign, 0, 0.0]) + rng.normal(0, 0.3, 3)
+            z /= np.linalg.norm(z)
+            x = np.cross(z, rng.normal(size=3))
+            x /= np.linalg.norm(x)
+            T[k, :3, :3] = np.stack([x, np.cross(z, x), z], 1)
+            T[k, :3, 3] = [-sign * 0.09, 0, 0.35] + rng.uniform(-0.06, 0.06, 3)
+        _, q = grasp_reachability(_palm_set(T, np.zeros((24, len(hand.joint_names))), hand.name), arm, T_base,
+                                  T_ee_palm=T_ep)
+        q = np.asarray(q)[np.all(np.isfinite(q), axis=1)]
+        pre = rng.uniform(hand.preshape_lower, hand.preshape_upper, (len(q), hand.n_preshape)) \
+            if hand.n_preshape else np.zeros((len(q), 0))
+        out[key] = dict(hand=hand, arm=arm, T_ep=T_ep, T_base=T_base, q=q, q_hand=hand.joints_for(pre))
+    return out
+
+
+def test_arms_collide_with_hands_match_hand_models_placed_by_forward_kinematics(facing_robots):
+    """arms_collide with both hands: the arm-arm verdict, or a hand (its own MJCF, palm at the FK palm pose)
+    hitting the other robot's link capsules (mrjax FK + published radii), or, with hand_pairs, the two hands
+    intersecting (mrjax.sim.hand_gaps < 0); pairs within 2 mm (1 mm for the hands) of a boundary are skipped."""
+    from mrjax.coordination._reach import arms_collide
+    from mrjax.sim._collide import hand_gaps
+
+    A, B = facing_robots["a"], facing_robots["b"]
+    assert len(A["q"]) >= 12 and len(B["q"]) >= 12
+    kw = dict(hand_a=A["hand"], q_hand_a=A["q_hand"], T_ee_palm_a=A["T_ep"], hand_b=B["hand"],
+              q_hand_b=B["q_hand"], T_ee_palm_b=B["T_ep"])
+    arms = arms_collide(A["arm"], A["q"], A["T_base"], B["arm"], B["q"], B["T_base"])
+    got = arms_collide(A["arm"], A["q"], A["T_base"], B["arm"], B["q"], B["T_base"], **kw)
+    got_hh = arms_collide(A["arm"], A["q"], A["T_base"], B["arm"], B["q"], B["T_base"], hand_pairs=True, **kw)
+    Pa, Pb = (_palms(R["arm"], R["q"], R["T_base"], R["T_ep"]) for R in (A, B))
+    ca, cb = (_capsules(R["arm"].name, R["q"], R["T_base"]) for R in (A, B))
+    d_ab = np.stack([_hand_vs_capsules(A["hand"], Pa[i], A["q_hand"][i], cb) for i in range(len(Pa))])
+    d_ba = np.stack([_hand_vs_capsules(B["hand"], Pb[j], B["q_hand"][j], ca) for j in range(len(Pb))]).T
+    gap = np.asarray(hand_gaps(A["hand"], _palm_set(Pa, A["q_hand"], "jaco"),
+                               B["hand"], _palm_set(Pb, B["q_hand"], "barrett")))
+    near = (np.abs(d_ab) < 2e-3) | (np.abs(d_ba) < 2e-3)
+    ref = arms | (d_ab < 0) | (d_ba < 0)
+    np.testing.assert_array_equal(got[~near], ref[~near])
+    near_hh = near | (np.abs(gap) < 1e-3)
+    np.testing.assert_array_equal(got_hh[~near_hh], (ref | (gap < 0))[~near_hh])
+    assert (ref & ~arms & ~near).sum() >= 3  # a hand hits the other arm where the arms alone are clear
+    assert (got_hh & ~got & ~near_hh).sum() >= 10  # the hands touch where nothing else does
+    with pytest.raises(InputError, match="q_hand_b"):
+        arms_collide(A["arm"], A["q"], A["T_base"], B["arm"], B["q"], B["T_base"], **{**kw, "q_hand_b": B["q_hand"][:2]})
+    with pytest.raises(InputError, match="q_hand_a"):
+        arms_collide(A["arm"], A["q"], A["T_base"], B["arm"], B["q"], B["T_base"], q_hand_a=A["q_hand"])
+
+
+def test_path_collisions_with_hands_see_the_hands(facing_robots):
+    """A path of the LWR4+ + Barrett into a configuration where only the two hands touch: marked with the hands
+    (the end point's hand gap < 0 by mrjax.sim.hand_gaps), not with the arms alone; the other robot's hand
+    (closed joints per grasp) is held at its row."""
+    from mrjax.coordination._reach import path_collisions
+    from mrjax.sim._collide import hand_gaps
+
+    A, B = facing_robots["a"], facing_robots["b"]
+    Pa, Pb = (_palms(R["arm"], R["q"], R["T_base"], R["T_ep"]) for R in (A, B))
+    gap = np.asarray(hand_gaps(A["hand"], _palm_set(Pa, A["q_hand"], "jaco"),
+                               B["hand"], _palm_set(Pb, B["q_hand"], "barrett")))
+    kw = dict(hand_a=A["hand"], T_ee_palm_a=A["T_ep"], hand_b=B["hand"], T_ee_palm_b=B["T_ep"])
+    plain = path_collisions(A["arm"], A["q"], A["T_base"], B["arm"], [np.stack([np.zeros(7), q]) for q in B["q"]],
+                            B["T_base"], resolution=0.1, **{k: None for k in kw})
+    with_hands = path_collisions(A["arm"], A["q"], A["T_base"], B["arm"],
+                                 [np.stack([np.zeros(7), q]) for q in B["q"]], B["T_base"], resolution=0.1,
+                                 q_hand_a=A["q_hand"], q_hand_b=B["q_hand"], **kw)
+    assert not (plain & ~with_hands).any()  # the hands only add
+    hh = (gap < -1e-3) & ~plain
+    assert hh.sum() >= 5 and with_hands[hh].all()

@@ -19,8 +19,9 @@ table's D6 ends at the hand). Turning the object by ``yaw`` is the same as turni
 the object's vertical axis. A grasp counts as reachable when an IK solution leaves the arm's links (all but the
 hand's mount) clear of the object's convex parts and the floor (``arm_collisions=True``, the default:
 :func:`mrjax.coordination._reach.arm_collisions`, MuJoCo C), as the dissertation filtered "unreachable or
-colliding grasps", and a pair of grasps counts as colliding when the two arms' links intersect at their IK
-solutions (:func:`mrjax.coordination._reach.arms_collide`, ORed into the tables' hand-hand collisions). The IK
+colliding grasps", and a pair of grasps counts as colliding when the two robots intersect at their IK
+solutions (:func:`mrjax.coordination._reach.arms_collide`: the arms' links, and each closed hand, its MJCF on its
+arm, against the other robot's links; ORed into the tables' hand-hand collisions). The IK
 solution of a grasp is the first collision-free one of the restarts; another solution could avoid an arm-arm
 collision that this one has. With ``paths=True`` (the default), as the dissertation planned its motions with an RRT
 ("Collision at the arm links and object were taken into account while planning motions"), a grasp also needs a
@@ -28,14 +29,14 @@ collision-free path (:func:`mrjax.coordination.approach_paths`): from the arm's 
 (:data:`mrjax.coordination._reach.HOME`, arm up) by RRT-Connect to a pre-grasp pose 8 cm back along the hand's
 approach axis, every link clear (the hand's mount included) and the hand too (its MJCF on the arm, open in the
 grasp's pre-shape), then straight along the approach axis to the grasp (the open hand clear up to the last step);
-the robots grasp in order, so a pair also collides when the second robot's path passes through the first robot's arm
-at its grasp. Not modelled: the other robot's hand in that check (its arm's links only), the lift's closed-chain
+the robots grasp in order, so a pair also collides when the second robot's path, its open hand riding on it, passes
+through the first robot at its grasp (its arm's links and its closed hand). Not modelled: the lift's closed-chain
 motion.
 """
 
 from __future__ import annotations
 
-from typing import Sequence
+from typing import NamedTuple, Sequence
 
 import numpy as np
 
@@ -82,20 +83,34 @@ def _mounts(hands) -> tuple[list, list]:
     return arms, mounts
 
 
-def _reach(obj, hands, grasps, yaw_deg, base_distance, arm_collisions, paths=False, seed=0):
+class _Reach(NamedTuple):
+    """:func:`_reach`'s result, per robot: the filtered GraspSet, its reachable mask, the IK solutions (NaN where
+    unreachable), the arm, its base, the approach paths (None without paths) and its hand on the arm."""
+
+    sets: list
+    masks: list
+    qs: list
+    arms: list
+    bases: list
+    aps: list
+    hands: list  # per robot {"hand", "T_ee_palm", "closed" (G, J) grasp joints, "open" (G, J) pre-shape joints}
+
+
+def _reach(obj, hands, grasps, yaw_deg, base_distance, arm_collisions, paths=False, seed=0) -> _Reach:
     """Per robot: the filtered GraspSet, its reachable mask and the IK solutions (NaN where unreachable), the
-    bases and arms, and (with ``paths`` and ``arm_collisions``) the approach paths (else None per robot)."""
+    bases and arms, (with ``paths`` and ``arm_collisions``) the approach paths (else None per robot), and the
+    hands on the arms (:class:`_Reach`)."""
     from mrjax import models
     from mrjax.coordination._reach import _mark_unreachable, approach_paths, grasp_reachability
 
     arms, mounts = _mounts(hands)
     bases = base_poses(obj, len(hands), base_distance=base_distance, yaw=np.radians(yaw_deg))
-    sets, masks, qs, aps = [], [], [], []
+    sets, masks, qs, aps, mounted = [], [], [], [], []
     for h, g, a, T, m in zip(hands, grasps, arms, bases, mounts):
+        hand = models.load_hand(h)
         reach, q = grasp_reachability(g, a, T, T_ee_palm=m, obj=obj if arm_collisions else None)
         ap = None
         if paths and arm_collisions:
-            hand = models.load_hand(h)
             ap = approach_paths(g, a, q, T, obj, approach=hand.approach_axis, T_ee_palm=m, hand=hand, seed=seed)
             reach = reach & ap.ok
             q = np.where(reach[:, None], q, np.nan)
@@ -103,22 +118,32 @@ def _reach(obj, hands, grasps, yaw_deg, base_distance, arm_collisions, paths=Fal
         masks.append(reach)
         qs.append(q)
         aps.append(ap)
-    return sets, masks, qs, arms, bases, aps
+        mounted.append({"hand": hand, "T_ee_palm": m, "closed": np.asarray(g.joints, dtype=float),
+                        "open": hand.joints_for(np.asarray(g.preshape, dtype=float))})
+    return _Reach(sets, masks, qs, arms, bases, aps, mounted)
 
 
-def _arm_pairs(arms, qs, bases, aps=None) -> dict:
-    """``{(i, j): (G_i, G_j) bool}``: the grasp pairs whose arms' links intersect at their IK solutions ``qs``
-    and, with approach paths ``aps``, those where robot j's path (j > i: the robots grasp in order) passes through
-    robot i's arm at its grasp."""
+def _arm_pairs(arms, qs, bases, aps=None, hands=None) -> dict:
+    """``{(i, j): (G_i, G_j) bool}``: the grasp pairs whose robots intersect at their IK solutions ``qs`` (the arms'
+    links; with ``hands`` (:class:`_Reach`'s) also each closed hand against the other robot's links) and, with
+    approach paths ``aps``, those where robot j's path (j > i: the robots grasp in order), its open hand riding
+    on it, passes through robot i at its grasp (links and closed hand)."""
     import itertools
 
     from mrjax.coordination._reach import arms_collide, path_collisions
 
     out = {}
     for i, j in itertools.combinations(range(len(arms)), 2):
-        out[(i, j)] = arms_collide(arms[i], qs[i], bases[i], arms[j], qs[j], bases[j])
+        kw = {}
+        if hands is not None:
+            hi, hj = hands[i], hands[j]
+            kw = {"hand_a": hi["hand"], "q_hand_a": hi["closed"], "T_ee_palm_a": hi["T_ee_palm"],
+                  "hand_b": hj["hand"], "T_ee_palm_b": hj["T_ee_palm"]}
+        out[(i, j)] = arms_collide(arms[i], qs[i], bases[i], arms[j], qs[j], bases[j],
+                                   **({**kw, "q_hand_b": hands[j]["closed"]} if kw else {}))
         if aps is not None and aps[j] is not None:
-            out[(i, j)] |= path_collisions(arms[i], qs[i], bases[i], arms[j], aps[j].paths, bases[j])
+            out[(i, j)] |= path_collisions(arms[i], qs[i], bases[i], arms[j], aps[j].paths, bases[j],
+                                           **({**kw, "q_hand_b": hands[j]["open"]} if kw else {}))
     return out
 
 
@@ -134,22 +159,22 @@ def reachable_sets(obj, hands: Sequence[str], grasps: Sequence, *, yaw_deg: floa
     without its links hitting the object or the floor; with ``paths`` too: by a collision-free approach path,
     :func:`mrjax.coordination.approach_paths`), for the object turned by ``yaw_deg``, and the reachable count per
     robot (the set-up of :func:`constraints_experiment`)."""
-    sets, masks, _, _, _, _ = _reach(obj, list(hands), grasps, yaw_deg, base_distance, arm_collisions, paths)
-    return sets, [int(r.sum()) for r in masks]
+    r = _reach(obj, list(hands), grasps, yaw_deg, base_distance, arm_collisions, paths)
+    return r.sets, [int(m.sum()) for m in r.masks]
 
 
 def arm_pair_collisions(obj, hands: Sequence[str], grasps: Sequence, *, yaw_deg: float = 0.0,
                         base_distance: float = 0.65, arm_collisions: bool = True, paths: bool = True):
-    """:func:`reachable_sets` with the arms' link collisions between robots: ``(sets, counts, extra)``, where
-    ``extra[(i, j)]`` (``(G_i, G_j)`` bool) marks the grasp pairs whose arm configurations intersect
-    (:func:`mrjax.coordination._reach.arms_collide`) or, with ``paths``, where robot j's approach path passes
-    through robot i's arm at its grasp (:func:`mrjax.coordination._reach.path_collisions`; the robots grasp in
+    """:func:`reachable_sets` with the collisions between robots: ``(sets, counts, extra)``, where
+    ``extra[(i, j)]`` (``(G_i, G_j)`` bool) marks the grasp pairs whose arm configurations intersect, each closed
+    hand on its arm included (:func:`mrjax.coordination._reach.arms_collide`; hand against hand is the tables'
+    own check), or, with ``paths``, where robot j's approach path (its open hand on it) passes through robot i's
+    arm or closed hand at its grasp (:func:`mrjax.coordination._reach.path_collisions`; the robots grasp in
     order); for :func:`mrjax.coordination.quality_tables`' ``extra_collisions``. Without ``arm_collisions`` no
     pair is marked."""
-    sets, masks, qs, arms, bases, aps = _reach(obj, list(hands), grasps, yaw_deg, base_distance, arm_collisions,
-                                               paths)
-    extra = _arm_pairs(arms, qs, bases, aps) if arm_collisions else {}
-    return sets, [int(r.sum()) for r in masks], extra
+    r = _reach(obj, list(hands), grasps, yaw_deg, base_distance, arm_collisions, paths)
+    extra = _arm_pairs(r.arms, r.qs, r.bases, r.aps, r.hands) if arm_collisions else {}
+    return r.sets, [int(m.sum()) for m in r.masks], extra
 
 
 def constraints_experiment(obj: str = "table_1.9kg", hands: Sequence[str] = ("barrett", "jaco"),
@@ -167,13 +192,13 @@ def constraints_experiment(obj: str = "table_1.9kg", hands: Sequence[str] = ("ba
         base_distance: [m] from the object's vertical axis to each arm's base.
         min_reachable: a pose counts when every robot reaches at least this many closed grasps (2).
         arm_collisions: a grasp counts as reachable only with an IK solution whose arm links clear the object
-            and the floor (:func:`mrjax.coordination._reach.arm_collisions`), and a pair of grasps whose arms'
-            links intersect is a collision (:func:`arm_pair_collisions`); False: reachability alone.
+            and the floor (:func:`mrjax.coordination._reach.arm_collisions`), and a pair of grasps where an arm's
+            links meet the other robot's links or closed hand is a collision (:func:`arm_pair_collisions`); False: reachability alone.
         paths: with ``arm_collisions``, a grasp counts as reachable only when RRT-Connect finds a collision-free
             path from the arm's home to it (:func:`mrjax.coordination.approach_paths`: "Collision at the arm
             links and object were taken into account while planning motions using a Rapidly Exploring Random
-            Tree planner"), and a pair is a collision when the second robot's path passes through the first
-            robot's arm at its grasp.
+            Tree planner"), and a pair is a collision when the second robot's path (its open hand on it)
+            passes through the first robot's arm or closed hand at its grasp.
         tables_fn: a :class:`PipelineTables` (default: MuJoCo C closing).
         out: folder for ``constraints_experiment/results.json`` and ``table.md``, or None.
 

@@ -123,9 +123,9 @@ def lift_experiment(obj: str = "table_1.9kg", hands: Sequence[str] = ("barrett",
         yaws = [float(yaw_deg)] if yaw_deg is not None else [45.0 * k for k in range(8)]
         options = [(y, _reach(o, hands, grasps, y, base_distance, arm_collisions, paths)) for y in yaws]
         # the pose where the fewest reachable grasps of any robot is largest; the arms' pairs only there
-        y, (grasps, masks, qs, arms, bases, aps) = max(options, key=lambda t: min(int(r.sum()) for r in t[1][1]))
-        counts = [int(r.sum()) for r in masks]
-        extra = _arm_pairs(arms, qs, bases, aps) if arm_collisions else {}
+        y, r = max(options, key=lambda t: min(int(m.sum()) for m in t[1].masks))
+        grasps, counts = r.sets, [int(m.sum()) for m in r.masks]
+        extra = _arm_pairs(r.arms, r.qs, r.bases, r.aps, r.hands) if arm_collisions else {}
         pose = {"yaw_deg": y, "reachable": counts, "base_distance": float(base_distance),
                 "arm_collisions": bool(arm_collisions), "paths": bool(paths and arm_collisions),
                 "arm_pair_collisions": _pair_count(extra)}

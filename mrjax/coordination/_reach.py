@@ -141,36 +141,35 @@ def _in_contact(m, d, below: float) -> bool:
     return bool(d.ncon) and bool(np.any(d.contact.dist[: d.ncon] < below))
 
 
-def _attach_hand(root, links, hand, T_ee_palm, clearance: float):
-    """Add ``hand``'s bodies (its MJCF's palm body, names prefixed ``hand_``) to the arm's last link at the
-    end-effector site times ``T_ee_palm``; its geoms collide with the obstacles (contype 1, conaffinity 0)."""
-    import copy
+def _attach_hand(root, link, hand, T_ee_palm, clearance: float, *, prefix: str = "hand_", site: str = "ee",
+                 contype: int = 1, conaffinity: int = 0):
+    """Add ``hand``'s bodies (its MJCF's palm body; names and default classes prefixed with ``prefix``) to the
+    arm link ``link`` at its end-effector site ``site`` times ``T_ee_palm``; its geoms get ``contype`` and
+    ``conaffinity`` (default: collide with the obstacles only) and the margin ``clearance``."""
     import xml.etree.ElementTree as ET
 
-    from mrjax.sim._scene import _fmt, _mat_to_quat
+    from mrjax.sim._scene import _fmt, _mat_to_quat, hand_elements
 
-    hroot = ET.parse(hand.xml_path).getroot()
-    palm = next(b for b in hroot.find("worldbody").iter("body") if b.get("name") == hand.palm_body)
-    palm = copy.deepcopy(palm)
-    palm.attrib.pop("mocap", None)
+    hdef, palm = hand_elements(hand, prefix=prefix)
     for el in palm.iter():
-        if "name" in el.attrib:
-            el.set("name", "hand_" + el.get("name"))
         if el.tag == "geom":
-            el.set("contype", "1")
-            el.set("conaffinity", "0")
+            el.set("contype", str(int(contype)))
+            el.set("conaffinity", str(int(conaffinity)))
             el.set("margin", repr(float(clearance)))
         if el.tag == "joint" and el.get("range") is not None:
             el.set("limited", "true")
-    site = next(st for st in links[-1].iter("site") if st.get("name") == "ee")
-    pose = [float(v) for v in site.get("pos", "0 0 0").split() + site.get("quat", "1 0 0 0").split()]
+    st = next(st for st in link.iter("site") if st.get("name") == site)
+    pose = [float(v) for v in st.get("pos", "0 0 0").split() + st.get("quat", "1 0 0 0").split()]
     T = _pose_to_T(np.array([pose]))[0] @ T_ee_palm
     palm.set("pos", _fmt(T[:3, 3]))
     palm.set("quat", _fmt(_mat_to_quat(T[:3, :3])))
-    hdef = hroot.find("default")
     if hdef is not None:
-        root.find("default").extend(copy.deepcopy(list(hdef)))
-    links[-1].append(palm)
+        # the hand's defaults as one class of their own (its classes prefixed: two hands of one model can share
+        # a scene)
+        sub = ET.SubElement(root.find("default"), "default", attrib={"class": prefix + "defaults"})
+        sub.extend(list(hdef))
+        palm.set("childclass", palm.get("childclass", prefix + "defaults"))
+    link.append(palm)
 
 
 def _arm_scene_xml(arm, obj, T_obj_base, *, floor: bool, clearance: float, mount: bool = False,
@@ -217,7 +216,7 @@ def _arm_scene_xml(arm, obj, T_obj_base, *, floor: bool, clearance: float, mount
             c = ET.SubElement(root, "contact")
         ET.SubElement(c, "exclude", body1="mrjax_floor", body2=links[0].get("name"))
     if hand is not None:
-        _attach_hand(root, links, hand, np.eye(4) if T_ee_palm is None else T_ee_palm, clearance)
+        _attach_hand(root, links[-1], hand, np.eye(4) if T_ee_palm is None else T_ee_palm, clearance)
     for k, (other, T_other) in enumerate(others):
         _add_arm(root, other, f"other{k}_", T_bo @ np.asarray(T_other, float), 0, 1)
     return ET.tostring(root, encoding="unicode")
@@ -351,30 +350,71 @@ def _arm_bodies(arm, prefix: str, T_world_base: np.ndarray, contype: int, conaff
     return copy.deepcopy(root.find("default")), base
 
 
-def _add_arm(root, arm, prefix: str, T_world_base: np.ndarray, contype: int, conaffinity: int) -> None:
+def _add_arm(root, arm, prefix: str, T_world_base: np.ndarray, contype: int, conaffinity: int, *, hand=None,
+             T_ee_palm=None, hand_contype: int | None = None, hand_conaffinity: int | None = None) -> None:
     """Add ``arm`` (names prefixed, its defaults as class ``<prefix>arm``) to the MJCF ``root`` at
-    ``T_world_base``."""
+    ``T_world_base``, optionally with ``hand`` on its end-effector site at ``T_ee_palm`` (names prefixed
+    ``<prefix>hand_``; its geoms' contype/conaffinity default to the arm's)."""
     import xml.etree.ElementTree as ET
 
     default, base = _arm_bodies(arm, prefix, T_world_base, contype, conaffinity)
     sub = ET.SubElement(root.find("default"), "default", attrib={"class": prefix + "arm"})
     sub.extend(list(default))
     base.set("childclass", prefix + "arm")
+    if hand is not None:
+        links = [b for b in base.iter("body") if b.find("joint") is not None]
+        _attach_hand(root, links[-1], hand, np.eye(4) if T_ee_palm is None else T_ee_palm, 0.0,
+                     prefix=prefix + "hand_", site=prefix + "ee",
+                     contype=contype if hand_contype is None else hand_contype,
+                     conaffinity=conaffinity if hand_conaffinity is None else hand_conaffinity)
     root.find("worldbody").append(base)
 
 
-def arms_collide(arm_a, q_a, T_obj_base_a, arm_b, q_b, T_obj_base_b) -> np.ndarray:
-    """Which pairs of configurations of two arms make their links intersect: ``(K_a, K_b)`` bool.
+def _joint_adr(m, names) -> np.ndarray:
+    import mujoco
 
-    Both arms (every link, the hands' mounts included; the hands themselves are
-    :func:`mrjax.sim.hand_collisions`' business) in the object frame at their bases ``T_obj_base_*``; MuJoCo C's
-    collision detection on each pair of configurations, only links of different arms collided. A row or column of
-    non-finite angles (no IK solution) collides with nothing.
+    return np.array([m.jnt_qposadr[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, n)] for n in names], dtype=int)
+
+
+def _hand_rows(hand, q_hand, K: int, name: str):
+    """``(K, J)`` finite hand joint angles (non-finite rows: the open hand), or None without a hand."""
+    if hand is None:
+        if q_hand is not None:
+            raise InputError(f"{name}: given without its hand")
+        return None
+    J = len(hand.joint_names)
+    if q_hand is None:
+        return np.broadcast_to(np.asarray(hand.q_open, float), (K, J)).copy()
+    q_hand = np.array(q_hand, dtype=float)  # a copy: the open hand goes into the non-finite rows
+    if q_hand.shape != (K, J):
+        raise InputError(f"{name}: expected shape ({K}, {J}) (one hand configuration per arm configuration), "
+                         f"got {q_hand.shape}")
+    bad = ~np.all(np.isfinite(q_hand), axis=1)
+    q_hand[bad] = np.asarray(hand.q_open, float)
+    return q_hand
+
+
+def arms_collide(arm_a, q_a, T_obj_base_a, arm_b, q_b, T_obj_base_b, *, hand_a=None, q_hand_a=None,
+                 T_ee_palm_a=None, hand_b=None, q_hand_b=None, T_ee_palm_b=None,
+                 hand_pairs: bool = False) -> np.ndarray:
+    """Which pairs of configurations of two robots make them intersect: ``(K_a, K_b)`` bool.
+
+    Both arms (every link, the hands' mounts included) in the object frame at their bases ``T_obj_base_*``,
+    optionally each with its hand on the end-effector site (``hand_*`` at ``T_ee_palm_*``, joints ``q_hand_*``
+    per row; default the open hand); MuJoCo C's collision detection on each pair of configurations, only geoms of
+    different robots collided: arm-arm and arm-hand always, hand-hand only with ``hand_pairs`` (at the grasp that
+    is :func:`mrjax.sim.hand_collisions`' business). A row or column of non-finite angles (no IK solution)
+    collides with nothing.
 
     Args:
         arm_a, arm_b: :class:`mrjax.kinematics.Arm` of ``data/arms/``.
         q_a, q_b: ``(K_a, n_a)``, ``(K_b, n_b)`` joint angles (NaN rows allowed).
         T_obj_base_a, T_obj_base_b: ``(4, 4)`` the bases in the object frame.
+        hand_a, hand_b: ``mrjax.models`` hands on the arms, or None (the arm's links only).
+        q_hand_a, q_hand_b: ``(K_a, J_a)``, ``(K_b, J_b)`` the hands' joint angles per configuration (e.g. a
+            GraspSet's closed ``joints``, or ``hand.joints_for(preshape)``); non-finite rows: the open hand.
+        T_ee_palm_a, T_ee_palm_b: ``(4, 4)`` the palms in the end-effector site frames (default identity).
+        hand_pairs: whether the two hands' geoms collide with each other.
 
     Raises:
         InputError: bad shapes or transforms, or an arm without an MJCF in ``data/arms/``.
@@ -390,23 +430,39 @@ def arms_collide(arm_a, q_a, T_obj_base_a, arm_b, q_b, T_obj_base_b) -> np.ndarr
             raise InputError(f"{name}: expected shape (K, {arm.n_dof}), got {q.shape}")
         qs.append(q)
     Ta, Tb = _as_T(T_obj_base_a, "T_obj_base_a"), _as_T(T_obj_base_b, "T_obj_base_b")
+    hq = [_hand_rows(hand_a, q_hand_a, len(qs[0]), "q_hand_a"), _hand_rows(hand_b, q_hand_b, len(qs[1]), "q_hand_b")]
+    T_ep = [None if T is None else _as_T(T, name) for T, name in ((T_ee_palm_a, "T_ee_palm_a"),
+                                                                  (T_ee_palm_b, "T_ee_palm_b"))]
     root = ET.Element("mujoco", model="two_arms")
     ET.SubElement(root, "compiler", angle="radian", autolimits="true")
     ET.SubElement(root, "default")
     ET.SubElement(root, "worldbody")
-    for prefix, arm, T, ct, ca in (("a_", arm_a, Ta, 1, 0), ("b_", arm_b, Tb, 0, 1)):
-        _add_arm(root, arm, prefix, T, ct, ca)
+    # contype/conaffinity bits: a's arm 1, a's hand 2; b's arm accepts both, b's hand a's arm (and a's hand)
+    _add_arm(root, arm_a, "a_", Ta, 1, 0, hand=hand_a, T_ee_palm=T_ep[0], hand_contype=2, hand_conaffinity=0)
+    _add_arm(root, arm_b, "b_", Tb, 0, 3, hand=hand_b, T_ee_palm=T_ep[1], hand_contype=0,
+             hand_conaffinity=3 if hand_pairs else 1)
     m = mujoco.MjModel.from_xml_string(ET.tostring(root, encoding="unicode"))
     d = mujoco.MjData(m)
-    na = arm_a.n_dof
+    adr = [_joint_adr(m, [p + j for j in _arm_joint_names(arm)]) for p, arm in (("a_", arm_a), ("b_", arm_b))]
+    hadr = [None if h is None else _joint_adr(m, [p + "hand_" + j for j in h.joint_names])
+            for p, h in (("a_", hand_a), ("b_", hand_b))]
     fin = [np.all(np.isfinite(q), axis=1) for q in qs]
     out = np.zeros((len(qs[0]), len(qs[1])), dtype=bool)
     for i in np.nonzero(fin[0])[0]:
-        d.qpos[:na] = qs[0][i]
+        d.qpos[adr[0]] = qs[0][i]
+        if hadr[0] is not None:
+            d.qpos[hadr[0]] = hq[0][i]
         for j in np.nonzero(fin[1])[0]:
-            d.qpos[na:] = qs[1][j]
+            d.qpos[adr[1]] = qs[1][j]
+            if hadr[1] is not None:
+                d.qpos[hadr[1]] = hq[1][j]
             out[i, j] = _in_contact(m, d, 0.0)
     return out
+
+
+def _arm_joint_names(arm) -> list[str]:
+    """The arm's joint names in its MJCF (``data/arms/``), in tree order."""
+    return [j.get("name") for j in _arm_mjcf(arm).find("worldbody").iter("joint")]
 
 
 #: Start configurations of the approach paths (arm pointing up, clear of a floor-standing object beside it):
@@ -588,17 +644,24 @@ def approach_paths(grasps, arm, q_grasp, T_obj_base, obj, *, approach, T_ee_palm
     return ApproachPaths(ok=ok, paths=paths, q_pre=q_pre, reason=reason)
 
 
-def path_collisions(arm_a, q_a, T_obj_base_a, arm_b, paths_b, T_obj_base_b, *, resolution: float = 0.05) -> np.ndarray:
-    """Which of arm b's approach paths pass through arm a standing at its grasps: ``(G_a, G_b)`` bool (sequential
-    execution: a grasps first, then b moves in).
+def path_collisions(arm_a, q_a, T_obj_base_a, arm_b, paths_b, T_obj_base_b, *, resolution: float = 0.05,
+                    hand_a=None, q_hand_a=None, T_ee_palm_a=None, hand_b=None, q_hand_b=None,
+                    T_ee_palm_b=None) -> np.ndarray:
+    """Which of robot b's approach paths pass through robot a standing at its grasps: ``(G_a, G_b)`` bool
+    (sequential execution: a grasps first, then b moves in).
 
     Every edge of each path in ``paths_b`` is checked at ``resolution`` (:func:`mrjax.planning.densify`)
-    against arm a at each row of ``q_a`` by :func:`arms_collide`. A NaN row of ``q_a`` or a None path collides with
-    nothing (those grasps are unreachable anyway).
+    against arm a at each row of ``q_a`` by :func:`arms_collide`. With hands, a's hand holds its grasp
+    (``q_hand_a``: ``(G_a, J_a)``, e.g. the GraspSet's closed ``joints``) and b's hand rides along its path
+    (``q_hand_b``: ``(G_b, J_b)`` per path, e.g. ``hand.joints_for(preshape)``, the open pre-shape the approach
+    paths were planned with); both hands collide with the other robot's arm and with each other. A NaN row of
+    ``q_a`` or a None path collides with nothing (those grasps are unreachable anyway).
     """
     from mrjax.planning import densify
 
     q_a = np.asarray(q_a, dtype=float)
+    paths_b = list(paths_b)
+    hq_b = _hand_rows(hand_b, q_hand_b, len(paths_b), "q_hand_b")
     dense, owner = [], []
     for j, p in enumerate(paths_b):
         if p is None:
@@ -609,8 +672,10 @@ def path_collisions(arm_a, q_a, T_obj_base_a, arm_b, paths_b, T_obj_base_b, *, r
     out = np.zeros((len(q_a), len(paths_b)), dtype=bool)
     if not dense:
         return out
-    hit = arms_collide(arm_a, q_a, T_obj_base_a, arm_b, np.concatenate(dense), T_obj_base_b)
     owner = np.concatenate(owner)
+    hit = arms_collide(arm_a, q_a, T_obj_base_a, arm_b, np.concatenate(dense), T_obj_base_b, hand_a=hand_a,
+                       q_hand_a=q_hand_a, T_ee_palm_a=T_ee_palm_a, hand_b=hand_b,
+                       q_hand_b=None if hq_b is None else hq_b[owner], T_ee_palm_b=T_ee_palm_b, hand_pairs=True)
     for j in np.unique(owner):
         out[:, j] = hit[:, owner == j].any(axis=1)
     return out
