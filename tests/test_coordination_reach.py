@@ -285,6 +285,22 @@ def _box_obj(h, centre_xy=(0.0, 0.0)):
     return SimpleNamespace(mesh=box, collision_meshes=[box])
 
 
+def _jaco_box_grasps():
+    """A Jaco 0.45 m from a 16 x 16 x 30 cm box on the floor, and 40 grasps: the palm poses (MuJoCo C FK) of
+    random configurations, approach axis +z."""
+    arm = mk.load_arm("jaco")
+    h = np.array([0.08, 0.08, 0.15])
+    obj = _box_obj(h)
+    T_obj_base = np.eye(4)
+    T_obj_base[:3, 3] = [-0.45, 0.0, 0.0]
+    centre = np.array([0.45, 0.0, h[2]])
+    rng = np.random.default_rng(7)
+    lo, hi = np.asarray(arm.q_min), np.asarray(arm.q_max)
+    qs = rng.uniform(np.maximum(lo, -2.5), np.minimum(hi, 2.5), size=(40, arm.n_dof))
+    T = np.stack([T_obj_base @ _mj_site_pose("jaco", q) for q in qs])
+    return arm, h, obj, T_obj_base, centre, T, _grasp_set(T)
+
+
 def test_approach_paths_clear_the_box_by_capsule_geometry():
     """RRT-Connect paths of a Jaco from its home to grasps around a box: each path starts at home and ends at the
     grasp's configuration; every configuration the planner checked (the path at its resolution) leaves every link
@@ -295,18 +311,7 @@ def test_approach_paths_clear_the_box_by_capsule_geometry():
     from mrjax.coordination._reach import HOME, approach_paths
     from mrjax.planning import interpolate
 
-    arm = mk.load_arm("jaco")
-    h = np.array([0.08, 0.08, 0.15])
-    obj = _box_obj(h)
-    T_obj_base = np.eye(4)
-    T_obj_base[:3, 3] = [-0.45, 0.0, 0.0]
-    centre = np.array([0.45, 0.0, h[2]])
-    # grasps: palm poses of random configurations that are clear of the box (MuJoCo C FK), approach axis +z
-    rng = np.random.default_rng(7)
-    lo, hi = np.asarray(arm.q_min), np.asarray(arm.q_max)
-    qs = rng.uniform(np.maximum(lo, -2.5), np.minimum(hi, 2.5), size=(40, arm.n_dof))
-    T = np.stack([T_obj_base @ _mj_site_pose("jaco", q) for q in qs])
-    gs = _grasp_set(T)
+    arm, h, obj, T_obj_base, centre, T, gs = _jaco_box_grasps()
     reach, q_g = mco.grasp_reachability(gs, arm, T_obj_base, restarts=16, obj=obj)
     ap = approach_paths(gs, arm, q_g, T_obj_base, obj, approach=[0, 0, 1.0], standoff=0.06, clearance=0.01,
                         seed=1)
@@ -587,3 +592,50 @@ def test_path_collisions_with_hands_see_the_hands(facing_robots):
     assert not (plain & ~with_hands).any()  # the hands only add
     hh = (gap < -1e-3) & ~plain
     assert hh.sum() >= 5 and with_hands[hh].all()
+
+
+def test_approach_paths_try_further_ik_solutions():
+    """grasp_reachability(solutions=4) returns the first solution, then distinct ones (some joint > 0.1 rad apart),
+    each reaching the palm pose by MuJoCo C's own kinematics; approach_paths given them keeps every grasp the first
+    solution served (same path) and gains grasps whose first solution had none, each path ending in one of the
+    later solutions and clear of the box by the exact capsule-box distances."""
+    from mrjax.coordination._reach import approach_paths
+    from mrjax.planning import interpolate
+
+    arm, h, obj, T_obj_base, centre, T, gs = _jaco_box_grasps()
+    reach, q1 = mco.grasp_reachability(gs, arm, T_obj_base, restarts=16, obj=obj)
+    reach4, q4 = mco.grasp_reachability(gs, arm, T_obj_base, restarts=16, obj=obj, solutions=4)
+    assert q4.shape == (4, 40, arm.n_dof)
+    np.testing.assert_array_equal(reach4, reach)
+    np.testing.assert_array_equal(q4[0], q1)
+    n_alt = 0
+    for g in np.nonzero(reach)[0]:
+        rows = [q for q in q4[:, g] if np.all(np.isfinite(q))]
+        n_alt += len(rows) - 1
+        for i in range(len(rows)):
+            Tq = T_obj_base @ _mj_site_pose("jaco", rows[i])
+            np.testing.assert_allclose(Tq[:3, 3], T[g][:3, 3], atol=2e-3)
+            for j in range(i):
+                assert np.max(np.abs(rows[i] - rows[j])) > 0.1
+    assert n_alt >= 20
+    kw = dict(approach=[0, 0, 1.0], standoff=0.06, clearance=0.01, seed=1)
+    ap1 = approach_paths(gs, arm, q1, T_obj_base, obj, **kw)
+    ap4 = approach_paths(gs, arm, q4, T_obj_base, obj, **kw)
+    assert np.all(ap1.ok <= ap4.ok) and (ap4.ok & ~ap1.ok).sum() >= 2
+    for g in np.nonzero(ap1.ok)[0]:
+        np.testing.assert_array_equal(ap4.paths[g], ap1.paths[g])
+        np.testing.assert_array_equal(ap4.q_grasp[g], q1[g])
+    assert np.all(np.isnan(ap4.q_grasp[~ap4.ok]))
+    for g in np.nonzero(ap4.ok & ~ap1.ok)[0]:
+        p = ap4.paths[g]
+        assert any(np.array_equal(ap4.q_grasp[g], q4[k, g]) for k in range(1, 4))
+        np.testing.assert_array_equal(p[-1], ap4.q_grasp[g])
+        rrt = p[: len(p) - 4]
+        pts = np.concatenate([interpolate(a, b, 0.05) for a, b in zip(rrt[:-1], rrt[1:])]) if len(rrt) > 1 else rrt
+        for gaps, lows in _link_gaps("jaco", pts, centre, h):
+            assert np.all(gaps > 0.01 - 2e-3) and np.all(lows[1:] > 0.01 - 2e-3)
+        assert ap4.reason[g] == "ok" and ap1.reason[g] != "ok"
+    with pytest.raises(InputError, match="solutions"):
+        mco.grasp_reachability(gs, arm, T_obj_base, solutions=0)
+    with pytest.raises(InputError, match="q_grasp"):
+        approach_paths(gs, arm, q4[:, :3], T_obj_base, obj, approach=[0, 0, 1.0])

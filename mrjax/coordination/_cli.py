@@ -76,8 +76,8 @@ def _lift(args) -> int:
     tf = PipelineTables(backend=args.backend, verbose=not args.quiet)
     res = lift_experiment(args.object, hands, args.n, approaches=args.approaches.split(","), top=args.top,
                           ps=args.ps, reachable=args.reachable, yaw_deg=args.yaw,
-                          arm_collisions=not args.no_arm_collisions, paths=not args.no_paths, tables_fn=tf,
-                          out=args.out)
+                          arm_collisions=not args.no_arm_collisions, paths=not args.no_paths,
+                          ik_candidates=args.ik_candidates, tables_fn=tf, out=args.out)
     print(res["markdown"])
     print("\n".join(f"wrote {f}" for f in res["files"]))
     return 0
@@ -91,7 +91,8 @@ def _constraints(args) -> int:
     tf = PipelineTables(backend=args.backend, verbose=not args.quiet)
     res = constraints_experiment(args.object, hands, args.n, n_poses=args.poses, top=args.top, ps=args.ps,
                                  base_distance=args.base_distance, arm_collisions=not args.no_arm_collisions,
-                                 paths=not args.no_paths, tables_fn=tf, out=args.out)
+                                 paths=not args.no_paths, ik_candidates=args.ik_candidates, tables_fn=tf,
+                                 out=args.out)
     print(res["markdown"])
     print("\n".join(f"wrote {f}" for f in res["files"]))
     return 0
@@ -135,6 +136,8 @@ def register(subparsers) -> None:
                     help="--reachable: do not check the arms' links against the object and the floor")
     lp.add_argument("--no-paths", action="store_true",
                     help="--reachable: no RRT-Connect approach paths (the arms checked at the grasp only)")
+    lp.add_argument("--ik-candidates", type=int, default=4,
+                    help="--reachable: distinct IK solutions per grasp tried for a path (1: the first only)")
     lp.add_argument("--backend", default="mujoco", choices=("mujoco", "mujoco-mp", "mjx"))
     lp.add_argument("--quiet", action="store_true")
     lp.add_argument("--out", default="mrjax_out")
@@ -153,6 +156,8 @@ def register(subparsers) -> None:
                     help="reachability alone: do not check the arms' links against the object and the floor")
     cp.add_argument("--no-paths", action="store_true",
                     help="no RRT-Connect approach paths from the arms' home (the arms checked at the grasp only)")
+    cp.add_argument("--ik-candidates", type=int, default=4,
+                    help="distinct IK solutions per grasp tried for a path (1: the first only, the earlier rule)")
     cp.add_argument("--backend", default="mujoco", choices=("mujoco", "mujoco-mp", "mjx"))
     cp.add_argument("--quiet", action="store_true")
     cp.add_argument("--out", default="mrjax_out")

@@ -22,8 +22,9 @@ hand's mount) clear of the object's convex parts and the floor (``arm_collisions
 colliding grasps", and a pair of grasps counts as colliding when the two robots intersect at their IK
 solutions (:func:`mrjax.coordination._reach.arms_collide`: the arms' links, and each closed hand, its MJCF on its
 arm, against the other robot's links; ORed into the tables' hand-hand collisions). The IK
-solution of a grasp is the first collision-free one of the restarts; another solution could avoid an arm-arm
-collision that this one has. With ``paths=True`` (the default), as the dissertation planned its motions with an RRT
+solution of a grasp is the first collision-free one of the restarts (with paths: the first of up to
+``ik_candidates`` distinct ones that has a path); another solution could avoid a collision between the robots that
+this one has. With ``paths=True`` (the default), as the dissertation planned its motions with an RRT
 ("Collision at the arm links and object were taken into account while planning motions"), a grasp also needs a
 collision-free path (:func:`mrjax.coordination.approach_paths`): from the arm's home
 (:data:`mrjax.coordination._reach.HOME`, arm up) by RRT-Connect to a pre-grasp pose 8 cm back along the hand's
@@ -96,24 +97,29 @@ class _Reach(NamedTuple):
     hands: list  # per robot {"hand", "T_ee_palm", "closed" (G, J) grasp joints, "open" (G, J) pre-shape joints}
 
 
-def _reach(obj, hands, grasps, yaw_deg, base_distance, arm_collisions, paths=False, seed=0) -> _Reach:
+def _reach(obj, hands, grasps, yaw_deg, base_distance, arm_collisions, paths=False, seed=0,
+           ik_candidates: int = 4) -> _Reach:
     """Per robot: the filtered GraspSet, its reachable mask and the IK solutions (NaN where unreachable), the
     bases and arms, (with ``paths`` and ``arm_collisions``) the approach paths (else None per robot), and the
     hands on the arms (:class:`_Reach`)."""
     from mrjax import models
     from mrjax.coordination._reach import _mark_unreachable, approach_paths, grasp_reachability
 
+    if not isinstance(ik_candidates, (int, np.integer)) or isinstance(ik_candidates, bool) or ik_candidates < 1:
+        raise InputError(f"ik_candidates: expected an int >= 1, got {ik_candidates!r}")
     arms, mounts = _mounts(hands)
     bases = base_poses(obj, len(hands), base_distance=base_distance, yaw=np.radians(yaw_deg))
     sets, masks, qs, aps, mounted = [], [], [], [], []
     for h, g, a, T, m in zip(hands, grasps, arms, bases, mounts):
         hand = models.load_hand(h)
-        reach, q = grasp_reachability(g, a, T, T_ee_palm=m, obj=obj if arm_collisions else None)
+        use_paths = paths and arm_collisions
+        reach, q = grasp_reachability(g, a, T, T_ee_palm=m, obj=obj if arm_collisions else None,
+                                      solutions=ik_candidates if use_paths else 1)
         ap = None
-        if paths and arm_collisions:
+        if use_paths:
             ap = approach_paths(g, a, q, T, obj, approach=hand.approach_axis, T_ee_palm=m, hand=hand, seed=seed)
             reach = reach & ap.ok
-            q = np.where(reach[:, None], q, np.nan)
+            q = ap.q_grasp
         sets.append(_mark_unreachable(g, reach))
         masks.append(reach)
         qs.append(q)
@@ -154,17 +160,18 @@ def _pair_count(extra: dict) -> int:
 
 def reachable_sets(obj, hands: Sequence[str], grasps: Sequence, *, yaw_deg: float = 0.0,
                    base_distance: float = 0.65, arm_collisions: bool = True,
-                   paths: bool = True) -> tuple[list, list[int]]:
+                   paths: bool = True, ik_candidates: int = 4) -> tuple[list, list[int]]:
     """The grasp sets with ``ok`` False where the robot's arm cannot reach the grasp (with ``arm_collisions``:
     without its links hitting the object or the floor; with ``paths`` too: by a collision-free approach path,
     :func:`mrjax.coordination.approach_paths`), for the object turned by ``yaw_deg``, and the reachable count per
-    robot (the set-up of :func:`constraints_experiment`)."""
-    r = _reach(obj, list(hands), grasps, yaw_deg, base_distance, arm_collisions, paths)
+    robot (the set-up of :func:`constraints_experiment`; ``ik_candidates`` as there)."""
+    r = _reach(obj, list(hands), grasps, yaw_deg, base_distance, arm_collisions, paths, ik_candidates=ik_candidates)
     return r.sets, [int(m.sum()) for m in r.masks]
 
 
 def arm_pair_collisions(obj, hands: Sequence[str], grasps: Sequence, *, yaw_deg: float = 0.0,
-                        base_distance: float = 0.65, arm_collisions: bool = True, paths: bool = True):
+                        base_distance: float = 0.65, arm_collisions: bool = True, paths: bool = True,
+                        ik_candidates: int = 4):
     """:func:`reachable_sets` with the collisions between robots: ``(sets, counts, extra)``, where
     ``extra[(i, j)]`` (``(G_i, G_j)`` bool) marks the grasp pairs whose arm configurations intersect, each closed
     hand on its arm included (:func:`mrjax.coordination._reach.arms_collide`; hand against hand is the tables'
@@ -172,7 +179,7 @@ def arm_pair_collisions(obj, hands: Sequence[str], grasps: Sequence, *, yaw_deg:
     arm or closed hand at its grasp (:func:`mrjax.coordination._reach.path_collisions`; the robots grasp in
     order); for :func:`mrjax.coordination.quality_tables`' ``extra_collisions``. Without ``arm_collisions`` no
     pair is marked."""
-    r = _reach(obj, list(hands), grasps, yaw_deg, base_distance, arm_collisions, paths)
+    r = _reach(obj, list(hands), grasps, yaw_deg, base_distance, arm_collisions, paths, ik_candidates=ik_candidates)
     extra = _arm_pairs(r.arms, r.qs, r.bases, r.aps, r.hands) if arm_collisions else {}
     return r.sets, [int(m.sum()) for m in r.masks], extra
 
@@ -180,7 +187,8 @@ def arm_pair_collisions(obj, hands: Sequence[str], grasps: Sequence, *, yaw_deg:
 def constraints_experiment(obj: str = "table_1.9kg", hands: Sequence[str] = ("barrett", "jaco"),
                            n_hypotheses: int = 30, *, n_poses: int = 8, approaches: Sequence[str] = ("CZ", "DI", "DA", "DE"),
                            top: int = 3, ps: float = 0.5, base_distance: float = 0.65, min_reachable: int = 2,
-                           arm_collisions: bool = True, paths: bool = True, tables_fn=None, out=None) -> dict:
+                           arm_collisions: bool = True, paths: bool = True, ik_candidates: int = 4, tables_fn=None,
+                           out=None) -> dict:
     """Table 6.1 in simulation: top-``top`` ε of each approach as % of the pose's maximum, over reachable poses.
 
     Args:
@@ -193,12 +201,16 @@ def constraints_experiment(obj: str = "table_1.9kg", hands: Sequence[str] = ("ba
         min_reachable: a pose counts when every robot reaches at least this many closed grasps (2).
         arm_collisions: a grasp counts as reachable only with an IK solution whose arm links clear the object
             and the floor (:func:`mrjax.coordination._reach.arm_collisions`), and a pair of grasps where an arm's
-            links meet the other robot's links or closed hand is a collision (:func:`arm_pair_collisions`); False: reachability alone.
+            links meet the other robot's links or closed hand is a collision (:func:`arm_pair_collisions`); False:
+            reachability alone.
         paths: with ``arm_collisions``, a grasp counts as reachable only when RRT-Connect finds a collision-free
             path from the arm's home to it (:func:`mrjax.coordination.approach_paths`: "Collision at the arm
             links and object were taken into account while planning motions using a Rapidly Exploring Random
             Tree planner"), and a pair is a collision when the second robot's path (its open hand on it)
             passes through the first robot's arm or closed hand at its grasp.
+        ik_candidates: with paths, up to this many distinct collision-free IK solutions per grasp are tried in
+            turn (:func:`mrjax.coordination.grasp_reachability`'s ``solutions``): a grasp is lost only when none
+            has a path (1: the first solution only, the earlier rule).
         tables_fn: a :class:`PipelineTables` (default: MuJoCo C closing).
         out: folder for ``constraints_experiment/results.json`` and ``table.md``, or None.
 
@@ -225,7 +237,8 @@ def constraints_experiment(obj: str = "table_1.9kg", hands: Sequence[str] = ("ba
     for k in range(int(n_poses)):
         yaw_deg = 360.0 * k / n_poses
         filtered, counts, extra = arm_pair_collisions(o, hands, grasps, yaw_deg=yaw_deg, base_distance=base_distance,
-                                                      arm_collisions=arm_collisions, paths=paths)
+                                                      arm_collisions=arm_collisions, paths=paths,
+                                                      ik_candidates=ik_candidates)
         entry = {"yaw_deg": yaw_deg, "reachable": counts, "kept": min(counts) >= min_reachable, "top": {},
                  "arm_pair_collisions": _pair_count(extra)}
         if entry["kept"]:
@@ -259,6 +272,6 @@ def constraints_experiment(obj: str = "table_1.9kg", hands: Sequence[str] = ("ba
     md = "\n".join(lines) + "\n"
     result = {"object": _model_name(obj), "hands": hands, "arms": [MOUNTS[h][0] for h in hands],
               "n_hypotheses": int(n_hypotheses), "ps": float(ps), "base_distance": float(base_distance),
-              "arm_collisions": bool(arm_collisions),
-              "paths": bool(paths and arm_collisions), "source": "pipeline", "poses": poses, "average": average, "markdown": md, "files": []}
+              "arm_collisions": bool(arm_collisions), "paths": bool(paths and arm_collisions),
+              "ik_candidates": int(ik_candidates) if paths and arm_collisions else 1, "source": "pipeline", "poses": poses, "average": average, "markdown": md, "files": []}
     return save_result(result, out, "constraints_experiment")

@@ -71,7 +71,7 @@ def _spearman(a, b) -> Optional[float]:
 def lift_experiment(obj: str = "table_1.9kg", hands: Sequence[str] = ("barrett", "jaco"), n_hypotheses: int = 30, *,
                     approaches: Sequence[str] = LIFT_APPROACHES, top: int = 3, ps: float = 0.5, config=None,
                     reachable: bool = False, yaw_deg=None, base_distance: float = 0.65, arm_collisions: bool = True,
-                    paths: bool = True, tables_fn=None, out=None) -> dict:
+                    paths: bool = True, ik_candidates: int = 4, tables_fn=None, out=None) -> dict:
     """Ch. 6.2.5 (Tables 6.2-6.3) in simulation: M1-M5 of each approach's top cooperative grasps, beside ε.
 
     Args:
@@ -84,16 +84,19 @@ def lift_experiment(obj: str = "table_1.9kg", hands: Sequence[str] = ("barrett",
         config: :class:`mrjax.sim.LiftConfig`.
         reachable: keep only the grasps the robots' arms reach (:mod:`mrjax.coordination._constraints`'
             set-up: each hand on its arm, bases ``base_distance`` from the object, opposite each other; an IK
-            solution must leave the arm's links clear of the object and the floor, and grasp pairs whose arms
+            solution must leave the arm's links clear of the object and the floor, and grasp pairs whose robots
             intersect are collisions), as the
             dissertation executed its grasps "for a single pose with good reachability"; the object pose is
             ``yaw_deg`` or, when None, the one of 8 (45 degrees apart) where the fewest reachable grasps of any
             robot is largest.
         arm_collisions: with ``reachable``, an IK solution must leave the arm's links clear of the object and
-            the floor, and grasp pairs whose arms intersect are collisions (False: reachability alone).
+            the floor, and grasp pairs whose robots (arms and closed hands) intersect are collisions (False:
+            reachability alone).
         paths: with ``reachable`` and ``arm_collisions``, a grasp needs a collision-free RRT-Connect path from
             the arm's home (:func:`mrjax.coordination.approach_paths`), and a pair whose second robot's path
-            passes through the first robot's arm is a collision.
+            (its open hand on it) passes through the first robot's arm or closed hand is a collision.
+        ik_candidates: with paths, distinct IK solutions tried per grasp (as in
+            :func:`mrjax.coordination.constraints_experiment`).
         tables_fn: a :class:`mrjax.coordination._pipeline.PipelineTables` (default: MuJoCo C closing).
         out: folder for ``lift_experiment/results.json`` and ``table.md`` (written atomically), or None.
 
@@ -121,13 +124,15 @@ def lift_experiment(obj: str = "table_1.9kg", hands: Sequence[str] = ("barrett",
         from mrjax.coordination._tables import quality_tables
 
         yaws = [float(yaw_deg)] if yaw_deg is not None else [45.0 * k for k in range(8)]
-        options = [(y, _reach(o, hands, grasps, y, base_distance, arm_collisions, paths)) for y in yaws]
+        options = [(y, _reach(o, hands, grasps, y, base_distance, arm_collisions, paths, ik_candidates=ik_candidates))
+                   for y in yaws]
         # the pose where the fewest reachable grasps of any robot is largest; the arms' pairs only there
         y, r = max(options, key=lambda t: min(int(m.sum()) for m in t[1].masks))
         grasps, counts = r.sets, [int(m.sum()) for m in r.masks]
         extra = _arm_pairs(r.arms, r.qs, r.bases, r.aps, r.hands) if arm_collisions else {}
         pose = {"yaw_deg": y, "reachable": counts, "base_distance": float(base_distance),
                 "arm_collisions": bool(arm_collisions), "paths": bool(paths and arm_collisions),
+                "ik_candidates": int(ik_candidates) if paths and arm_collisions else 1,
                 "arm_pair_collisions": _pair_count(extra)}
         tables = quality_tables(grasps, "epsilon", hands=hand_models, obj=o, extra_collisions=extra)
     else:

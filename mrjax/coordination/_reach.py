@@ -46,7 +46,7 @@ def _pose_to_T(poses: np.ndarray) -> np.ndarray:
 
 def grasp_reachability(grasps, arm, T_obj_base, *, T_ee_palm=None, restarts: int = 32, seed: int = 0,
                        tol_pos: float = 1e-3, tol_rot: float = 1e-2, max_iters: int = 300, obj=None,
-                       floor: bool = True, clearance: float = 0.0):
+                       floor: bool = True, clearance: float = 0.0, solutions: int = 1):
     """Which grasps of ``grasps`` the arm can reach: ``(reachable (G,) bool, q (G, n) joint solution)``.
 
     Args:
@@ -62,12 +62,17 @@ def grasp_reachability(grasps, arm, T_obj_base, *, T_ee_palm=None, restarts: int
             counts only if the arm at its solution is collision-free (:func:`arm_collisions`, with ``floor``
             and ``clearance``); None: reachability alone.
 
+        solutions: how many distinct solutions to return per grasp (> 1: for :func:`approach_paths`' candidates;
+            two count as distinct when some joint differs by more than 0.1 rad).
+
     Returns:
         ``reachable``: a start converged (failed closings are never reachable) and, with ``obj``, left the arm
-        clear; ``q``: the joint angles of the first such start (NaN where none).
+        clear; ``q``: the joint angles of the first such start (NaN where none), ``(G, n)``; with
+        ``solutions > 1`` ``(solutions, G, n)``: the first such start, then the next distinct ones in the order of
+        the starts (NaN rows where fewer exist).
 
     Raises:
-        InputError: a bad transform, ``restarts < 1``, or grasps without ``poses``.
+        InputError: a bad transform, ``restarts < 1`` or ``solutions < 1``, or grasps without ``poses``.
     """
     import jax.numpy as jnp
 
@@ -75,6 +80,8 @@ def grasp_reachability(grasps, arm, T_obj_base, *, T_ee_palm=None, restarts: int
 
     if not isinstance(restarts, (int, np.integer)) or isinstance(restarts, bool) or restarts < 1:
         raise InputError(f"restarts: expected an int >= 1, got {restarts!r}")
+    if not isinstance(solutions, (int, np.integer)) or isinstance(solutions, bool) or solutions < 1:
+        raise InputError(f"solutions: expected an int >= 1, got {solutions!r}")
     poses = np.asarray(grasps.poses, dtype=float) if hasattr(grasps, "poses") and hasattr(grasps, "ok") else None
     if poses is None or poses.ndim != 2 or poses.shape[1] != 7:
         raise InputError(f"grasps: expected a GraspSet with poses (G, 7), got {type(grasps).__name__}")
@@ -99,8 +106,20 @@ def grasp_reachability(grasps, arm, T_obj_base, *, T_ee_palm=None, restarts: int
         conv[r_idx[hit], g_idx[hit]] = False
     reachable = conv.any(axis=0)
     first = np.argmax(conv, axis=0)
-    q_sol = np.where(reachable[:, None], np.asarray(q)[first, np.arange(G)], np.nan)
-    return reachable, q_sol
+    q = np.asarray(q, dtype=float)
+    q_sol = np.where(reachable[:, None], q[first, np.arange(G)], np.nan)
+    if solutions == 1:
+        return reachable, q_sol
+    out = np.full((solutions, G, len(lo)), np.nan)
+    for g in np.nonzero(reachable)[0]:
+        kept = []
+        for r in np.nonzero(conv[:, g])[0]:
+            if all(np.max(np.abs(q[r, g] - k)) > 0.1 for k in kept):
+                kept.append(q[r, g])
+                if len(kept) == solutions:
+                    break
+        out[: len(kept), g] = kept
+    return reachable, out
 
 
 def reachable_grasps(grasps, arm, T_obj_base, **kwargs):
@@ -482,13 +501,17 @@ class ApproachPaths:
             steps to the grasp (None where not ``ok``).
         q_pre: ``(G, n)`` pre-grasp configurations (NaN where the pre-grasp IK failed).
         reason: ``G`` strings: "ok", "no grasp solution", "pre-grasp unreachable", "pre-grasp in collision",
-            "final approach in collision" or "no path".
+            "final approach in collision" or "no path" (with several candidate configurations: the first one's,
+            unless one succeeded).
+        q_grasp: ``(G, n)`` the grasp configuration each path ends in (a row of the candidates; NaN where not
+            ``ok``).
     """
 
     ok: np.ndarray
     paths: list
     q_pre: np.ndarray
     reason: list
+    q_grasp: np.ndarray
 
 
 def approach_paths(grasps, arm, q_grasp, T_obj_base, obj, *, approach, T_ee_palm=None, standoff: float = 0.08,
@@ -544,8 +567,10 @@ def approach_paths(grasps, arm, q_grasp, T_obj_base, obj, *, approach, T_ee_palm
         raise InputError(f"grasps: expected a GraspSet with poses (G, 7), got {type(grasps).__name__}")
     G, n = len(poses), arm.n_dof
     q_grasp = np.asarray(q_grasp, dtype=float)
-    if q_grasp.shape != (G, n):
-        raise InputError(f"q_grasp: expected shape ({G}, {n}) (one configuration per grasp), got {q_grasp.shape}")
+    cands = q_grasp[None] if q_grasp.ndim == 2 else q_grasp
+    if cands.ndim != 3 or cands.shape[1:] != (G, n) or len(cands) < 1:
+        raise InputError(f"q_grasp: expected shape ({G}, {n}) (one configuration per grasp) or (S, {G}, {n}) (S "
+                         f"candidate configurations per grasp), got {q_grasp.shape}")
     ax = np.asarray(approach, dtype=float).reshape(-1)
     if ax.shape != (3,) or not np.all(np.isfinite(ax)) or np.linalg.norm(ax) < 1e-9:
         raise InputError(f"approach: expected a finite non-zero 3-vector, got {np.asarray(approach).shape}")
@@ -580,68 +605,85 @@ def approach_paths(grasps, arm, q_grasp, T_obj_base, obj, *, approach, T_ee_palm
         pre = np.asarray(grasps.preshape, dtype=float).reshape(G, -1)
         if pre.shape[1] != hand.n_preshape:
             raise InputError(f"hand: expected the grasps' hand ({pre.shape[1]} pre-shape values), got {hand.name!r}")
-    has = np.all(np.isfinite(q_grasp), axis=1)
-    reason = ["no grasp solution" if not h else "" for h in has]
-    # the retreat: the palm backed off along its approach axis in `substeps` equal steps, each step's IK started
-    # from the last one's solution, so the configurations follow the straight Cartesian approach
-    retreat = np.full((substeps + 1, G, n), np.nan)
-    retreat[0] = q_grasp
-    alive = has.copy()
-    T_palm = _pose_to_T(np.where(has[:, None], poses, [0, 0, 0, 1.0, 0, 0, 0]))
-    P0, A = T_palm[:, :3, 3], T_palm[:, :3, :3] @ ax  # the approach line of each grasp, in the object frame
-    frac = np.linspace(0.0, 1.0, 9)[1:]
-    dtype = np.asarray(arm.q_min).dtype
-    for k in range(1, substeps + 1):
-        if not alive.any():
-            break
-        T_back = np.eye(4)
-        T_back[:3, 3] = -standoff * k / substeps * ax
-        T_target = np.linalg.inv(T_ob)[None] @ T_palm @ T_back[None] @ np.linalg.inv(T_ep)[None]
-        q0 = np.where(alive[:, None], retreat[k - 1], (lo + hi) / 2).astype(dtype)
-        q, info = ik_dls(arm, jnp.asarray(T_target.astype(dtype)), jnp.asarray(q0), tol_pos=1e-3, tol_rot=1e-2,
-                         max_iters=300)
-        q = np.asarray(q, dtype=float)
-        # between two steps the joints move linearly: the palm must stay within line_tol of the approach line
-        # (a branch change or a pass near a singularity leaves it)
-        prev = np.where(alive[:, None], retreat[k - 1], q)
-        qi = prev[:, None] + frac[None, :, None] * (q - prev)[:, None]  # (G, M, n)
-        T_pts = T_ob[None, None] @ np.asarray(forward_kinematics(arm, jnp.asarray(qi.astype(dtype))), float) \
-            @ T_ep[None, None]
-        dev = T_pts[..., :3, 3] - P0[:, None]
-        off = dev - (dev @ A[:, :, None]) * A[:, None, :]
-        alive &= np.asarray(info.converged) & np.all(np.linalg.norm(off, axis=-1) <= line_tol, axis=1)
-        retreat[k][alive] = q[alive]
-    q_pre = np.where(alive[:, None], retreat[-1], np.nan)
-    paths = [None] * G
+    def attempt(q_grasp, todo, attempt):
+        """One candidate configuration per grasp (NaN rows skipped): (reason, paths, q_pre) for the grasps in
+        ``todo``."""
+        has = np.all(np.isfinite(q_grasp), axis=1) & todo
+        reason = ["no grasp solution" if not h else "" for h in has]
+        # the retreat: the palm backed off along its approach axis in `substeps` equal steps, each step's IK started
+        # from the last one's solution, so the configurations follow the straight Cartesian approach
+        retreat = np.full((substeps + 1, G, n), np.nan)
+        retreat[0] = q_grasp
+        alive = has.copy()
+        T_palm = _pose_to_T(np.where(has[:, None], poses, [0, 0, 0, 1.0, 0, 0, 0]))
+        P0, A = T_palm[:, :3, 3], T_palm[:, :3, :3] @ ax  # the approach line of each grasp, in the object frame
+        frac = np.linspace(0.0, 1.0, 9)[1:]
+        dtype = np.asarray(arm.q_min).dtype
+        for k in range(1, substeps + 1):
+            if not alive.any():
+                break
+            T_back = np.eye(4)
+            T_back[:3, 3] = -standoff * k / substeps * ax
+            T_target = np.linalg.inv(T_ob)[None] @ T_palm @ T_back[None] @ np.linalg.inv(T_ep)[None]
+            q0 = np.where(alive[:, None], retreat[k - 1], (lo + hi) / 2).astype(dtype)
+            q, info = ik_dls(arm, jnp.asarray(T_target.astype(dtype)), jnp.asarray(q0), tol_pos=1e-3, tol_rot=1e-2,
+                             max_iters=300)
+            q = np.asarray(q, dtype=float)
+            # between two steps the joints move linearly: the palm must stay within line_tol of the approach line
+            # (a branch change or a pass near a singularity leaves it)
+            prev = np.where(alive[:, None], retreat[k - 1], q)
+            qi = prev[:, None] + frac[None, :, None] * (q - prev)[:, None]  # (G, M, n)
+            T_pts = T_ob[None, None] @ np.asarray(forward_kinematics(arm, jnp.asarray(qi.astype(dtype))), float) \
+                @ T_ep[None, None]
+            dev = T_pts[..., :3, 3] - P0[:, None]
+            off = dev - (dev @ A[:, :, None]) * A[:, None, :]
+            alive &= np.asarray(info.converged) & np.all(np.linalg.norm(off, axis=-1) <= line_tol, axis=1)
+            retreat[k][alive] = q[alive]
+        q_pre = np.where(alive[:, None], retreat[-1], np.nan)
+        paths = [None] * G
 
-    def approach_clear(g):
-        segs = [interpolate(retreat[k + 1, g], retreat[k, g], resolution) for k in range(substeps)]
-        if hand is None:  # the mount link excluded on the whole final approach
-            return not near(np.concatenate([sg[:-1] for sg in segs])[1:]).any()
-        # the open hand clear from the pre-grasp down to the last step (included), the last segment as at the grasp
-        early = [sg[:-1] for sg in segs[1:]] + [retreat[1, g][None]] if substeps > 1 else []
-        return not ((early and hand_only(np.concatenate(early)).any()) or near(segs[0][1:-1]).any())
+        def approach_clear(g):
+            segs = [interpolate(retreat[k + 1, g], retreat[k, g], resolution) for k in range(substeps)]
+            if hand is None:  # the mount link excluded on the whole final approach
+                return not near(np.concatenate([sg[:-1] for sg in segs])[1:]).any()
+            # the open hand clear from the pre-grasp down to the last step (included), the last segment as at the grasp
+            early = [sg[:-1] for sg in segs[1:]] + [retreat[1, g][None]] if substeps > 1 else []
+            return not ((early and hand_only(np.concatenate(early)).any()) or near(segs[0][1:-1]).any())
 
-    for g in np.nonzero(has)[0]:
-        if hand is not None:
-            full.set_hand(hand.joints_for(pre[g]))
-            hand_only.set_hand(hand.joints_for(pre[g]))
-        if not alive[g]:
-            reason[g] = "pre-grasp unreachable"
-        elif full(q_pre[g][None])[0]:
-            reason[g] = "pre-grasp in collision"
-        elif not approach_clear(g):
-            reason[g] = "final approach in collision"
-        else:
-            plan = rrt_connect(full, q_home, q_pre[g], lo, hi, step=step, resolution=resolution,
-                               max_iters=max_iters, seed=seed + int(g))
-            if plan.found:
-                paths[g] = np.concatenate([plan.path, retreat[substeps - 1::-1, g]])
-                reason[g] = "ok"
+        for g in np.nonzero(has)[0]:
+            if hand is not None:
+                full.set_hand(hand.joints_for(pre[g]))
+                hand_only.set_hand(hand.joints_for(pre[g]))
+            if not alive[g]:
+                reason[g] = "pre-grasp unreachable"
+            elif full(q_pre[g][None])[0]:
+                reason[g] = "pre-grasp in collision"
+            elif not approach_clear(g):
+                reason[g] = "final approach in collision"
             else:
-                reason[g] = "no path"
+                plan = rrt_connect(full, q_home, q_pre[g], lo, hi, step=step, resolution=resolution,
+                                   max_iters=max_iters, seed=seed + int(g) + 7919 * attempt)
+                if plan.found:
+                    paths[g] = np.concatenate([plan.path, retreat[substeps - 1::-1, g]])
+                    reason[g] = "ok"
+                else:
+                    reason[g] = "no path"
+        return reason, paths, q_pre
+
+    reason, paths, q_pre = attempt(cands[0], np.ones(G, bool), 0)
+    chosen = np.where(np.array([r == "ok" for r in reason])[:, None], cands[0], np.nan)
+    for k in range(1, len(cands)):
+        # a grasp whose first configuration failed tries the next one (another IK branch); the reason kept is the
+        # first configuration's unless one succeeds
+        todo = np.array([r != "ok" for r in reason]) & np.all(np.isfinite(cands[k]), axis=1)
+        if not todo.any():
+            break
+        r_k, p_k, pre_k = attempt(cands[k], todo, k)
+        for g in np.nonzero(todo)[0]:
+            if r_k[g] == "ok":
+                reason[g], paths[g], q_pre[g], chosen[g] = "ok", p_k[g], pre_k[g], cands[k, g]
     ok = np.array([r == "ok" for r in reason], dtype=bool)
-    return ApproachPaths(ok=ok, paths=paths, q_pre=q_pre, reason=reason)
+    return ApproachPaths(ok=ok, paths=paths, q_pre=q_pre, reason=reason, q_grasp=chosen)
 
 
 def path_collisions(arm_a, q_a, T_obj_base_a, arm_b, paths_b, T_obj_base_b, *, resolution: float = 0.05,
