@@ -140,16 +140,15 @@ def _arm_pairs(arms, qs, bases, aps=None, hands=None) -> dict:
 
     out = {}
     for i, j in itertools.combinations(range(len(arms)), 2):
-        kw = {}
+        at_grasp, on_path = {}, {}
         if hands is not None:
             hi, hj = hands[i], hands[j]
-            kw = {"hand_a": hi["hand"], "q_hand_a": hi["closed"], "T_ee_palm_a": hi["T_ee_palm"],
-                  "hand_b": hj["hand"], "T_ee_palm_b": hj["T_ee_palm"]}
-        out[(i, j)] = arms_collide(arms[i], qs[i], bases[i], arms[j], qs[j], bases[j],
-                                   **({**kw, "q_hand_b": hands[j]["closed"]} if kw else {}))
+            at_grasp = {"hand_a": hi["hand"], "q_hand_a": hi["closed"], "T_ee_palm_a": hi["T_ee_palm"],
+                        "hand_b": hj["hand"], "q_hand_b": hj["closed"], "T_ee_palm_b": hj["T_ee_palm"]}
+            on_path = {**at_grasp, "q_hand_b": hj["open"]}  # robot j moves in with its hand open
+        out[(i, j)] = arms_collide(arms[i], qs[i], bases[i], arms[j], qs[j], bases[j], **at_grasp)
         if aps is not None and aps[j] is not None:
-            out[(i, j)] |= path_collisions(arms[i], qs[i], bases[i], arms[j], aps[j].paths, bases[j],
-                                           **({**kw, "q_hand_b": hands[j]["open"]} if kw else {}))
+            out[(i, j)] |= path_collisions(arms[i], qs[i], bases[i], arms[j], aps[j].paths, bases[j], **on_path)
     return out
 
 
