@@ -639,3 +639,37 @@ def test_approach_paths_try_further_ik_solutions():
         mco.grasp_reachability(gs, arm, T_obj_base, solutions=0)
     with pytest.raises(InputError, match="q_grasp"):
         approach_paths(gs, arm, q4[:, :3], T_obj_base, obj, approach=[0, 0, 1.0])
+
+
+def test_arm_scene_other_robots_hands_are_obstacles(facing_robots):
+    """ArmScene with another robot held still (FixedArm, its hand at a pre-shape): the Jaco + Jaco hand collides
+    exactly where it collides alone (object) or arms_collide (an independently built two-robot model, hand pairs
+    on) says the two robots intersect; the other robot's hand adds collisions that its bare arm (a plain triple)
+    does not have; a bad hand configuration is named."""
+    from mrjax.coordination import FixedArm
+    from mrjax.coordination._reach import ArmScene, arms_collide
+
+    A, B = facing_robots["a"], facing_robots["b"]
+    obj = _box_obj(np.array([0.01, 0.01, 0.01]))
+    alone = ArmScene(A["arm"], A["T_base"], obj, floor=False, mount=True, hand=A["hand"], T_ee_palm=A["T_ep"])
+    base = alone(A["q"])
+    n_hand_only = 0
+    for j in range(6):
+        other = FixedArm(B["arm"], B["q"][j], B["T_base"], B["hand"], B["q_hand"][j], B["T_ep"])
+        scene = ArmScene(A["arm"], A["T_base"], obj, floor=False, mount=True, hand=A["hand"], T_ee_palm=A["T_ep"],
+                         others=[other])
+        ref = base | arms_collide(A["arm"], A["q"], A["T_base"], B["arm"], B["q"][j:j + 1], B["T_base"],
+                                  hand_a=A["hand"], T_ee_palm_a=A["T_ep"], hand_b=B["hand"],
+                                  q_hand_b=B["q_hand"][j:j + 1], T_ee_palm_b=B["T_ep"], hand_pairs=True)[:, 0]
+        got = scene(A["q"])
+        np.testing.assert_array_equal(got, ref)
+        bare = ArmScene(A["arm"], A["T_base"], obj, floor=False, mount=True, hand=A["hand"], T_ee_palm=A["T_ep"],
+                        others=[(B["arm"], B["q"][j], B["T_base"])])(A["q"])
+        assert not (bare & ~got).any()  # the hand only adds
+        n_hand_only += int((got & ~bare).sum())
+    assert n_hand_only >= 5
+    with pytest.raises(InputError, match=r"others\[0\] q_hand"):
+        ArmScene(A["arm"], A["T_base"], obj, others=[FixedArm(B["arm"], B["q"][0], B["T_base"], B["hand"],
+                                                                B["q_hand"][0][:2], B["T_ep"])])
+    with pytest.raises(InputError, match=r"others\[0\]"):
+        ArmScene(A["arm"], A["T_base"], obj, others=[(B["arm"], B["q"][0])])

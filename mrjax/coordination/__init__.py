@@ -7,13 +7,15 @@
   (Ch. 6.2.5: the top grasps of CZ, DI, DA, DE lifted in MuJoCo, M1-M5 beside ε).
 - :func:`grasp_reachability` / :func:`reachable_grasps`: which grasps an arm reaches (IK), and
   :func:`constraints_experiment` (Ch. 6.2.2, Table 6.1: two arms, eight object poses);
-  :func:`approach_paths`: the arms' collision-free RRT-Connect paths to the grasps (:class:`ArmScene`).
+  :func:`approach_paths`: the arms' collision-free RRT-Connect paths to the grasps (:class:`ArmScene`;
+  other robots held still as :class:`FixedArm`, hands included).
 """
 
 from mrjax.coordination._approaches import APPROACHES, Plans, de_weights, plan, plan_all, plan_batch
 from mrjax.coordination._constraints import constraints_experiment
 from mrjax.coordination._lift import lift_experiment, plan_top
-from mrjax.coordination._reach import ApproachPaths, ArmScene, approach_paths, grasp_reachability, reachable_grasps
+from mrjax.coordination._reach import (ApproachPaths, ArmScene, FixedArm, approach_paths, grasp_reachability,
+                                     reachable_grasps)
 from mrjax.coordination._observe import ObservationNoise, nearest_hypothesis, sample_observation_noise
 from mrjax.coordination._tables import CoordinationTables, permute_robots, quality_tables, tables_from_arrays
 
@@ -22,6 +24,7 @@ __all__ = [
     "ApproachPaths",
     "ArmScene",
     "CoordinationTables",
+    "FixedArm",
     "ObservationNoise",
     "Plans",
     "approach_paths",

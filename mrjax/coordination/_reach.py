@@ -17,6 +17,7 @@ frame). Written here because reachability of a grasp set is glue between mrjax's
 from __future__ import annotations
 
 import dataclasses
+from typing import NamedTuple
 
 import numpy as np
 
@@ -194,12 +195,12 @@ def _attach_hand(root, link, hand, T_ee_palm, clearance: float, *, prefix: str =
 def _arm_scene_xml(arm, obj, T_obj_base, *, floor: bool, clearance: float, mount: bool = False,
                    others=(), hand=None, T_ee_palm=None) -> str:
     """MJCF of the arm (world = its base frame) beside the object's convex parts, optionally the floor, and
-    other arms held at fixed configurations (``others``: ``(arm, T_obj_base)`` pairs; their joints follow the
-    planning arm's in ``qpos``), optionally with ``hand`` on its end-effector site (at ``T_ee_palm``; its
+    other robots held still (``others``: :class:`FixedArm` entries, checked; their joints are set by name),
+    optionally with ``hand`` on its end-effector site (at ``T_ee_palm``; its
     joints follow the arm's; its geoms always collide).
 
     Only the arm against the obstacles collides: arm geoms have contype 1 / conaffinity 0, object, floor and other
-    arms' geoms contype 0 / conaffinity 1. Unless ``mount``, the last link (the hand's mount; the hand's own
+    robots' geoms (links and hands) contype 0 / conaffinity 1. Unless ``mount``, the last link (the hand's mount; the hand's own
     collisions are those of the grasp closing) collides with nothing; the first link (on the floor) never with the
     floor.
     """
@@ -236,9 +237,47 @@ def _arm_scene_xml(arm, obj, T_obj_base, *, floor: bool, clearance: float, mount
         ET.SubElement(c, "exclude", body1="mrjax_floor", body2=links[0].get("name"))
     if hand is not None:
         _attach_hand(root, links[-1], hand, np.eye(4) if T_ee_palm is None else T_ee_palm, clearance)
-    for k, (other, T_other) in enumerate(others):
-        _add_arm(root, other, f"other{k}_", T_bo @ np.asarray(T_other, float), 0, 1)
+    for k, o in enumerate(others):
+        # an obstacle: its geoms (links and hand) accept the planning arm's and hand's contacts only
+        _add_arm(root, o.arm, f"other{k}_", T_bo @ np.asarray(o.T_obj_base, float), 0, 1, hand=o.hand,
+                 T_ee_palm=o.T_ee_palm)
     return ET.tostring(root, encoding="unicode")
+
+
+class FixedArm(NamedTuple):
+    """Another robot held still beside the planning arm (:class:`ArmScene`'s and :func:`approach_paths`'
+    ``others``): ``arm`` at joint angles ``q`` with its base at ``T_obj_base`` in the object frame, optionally
+    ``hand`` on its end-effector site at ``T_ee_palm`` (default identity) with joint angles ``q_hand`` (default
+    ``hand.q_open``; e.g. a GraspSet's closed ``joints`` row of the grasp it holds). A plain ``(arm, q,
+    T_obj_base)`` triple is the arm without a hand."""
+
+    arm: object
+    q: np.ndarray
+    T_obj_base: np.ndarray
+    hand: object = None
+    q_hand: np.ndarray | None = None
+    T_ee_palm: np.ndarray | None = None
+
+
+def _fixed_arms(others) -> list[FixedArm]:
+    """``others`` checked: :class:`FixedArm` entries with float arrays (hand angles filled in)."""
+    out = []
+    for k, item in enumerate(others):
+        if not isinstance(item, tuple) or not 3 <= len(item) <= 6:
+            raise InputError(f"others[{k}]: expected a FixedArm or an (arm, q, T_obj_base) triple, got "
+                             f"{type(item).__name__}")
+        o = FixedArm(*item)
+        q = np.asarray(o.q, dtype=float)
+        if q.shape != (o.arm.n_dof,) or not np.all(np.isfinite(q)):
+            raise InputError(f"others[{k}]: expected finite joint angles of shape ({o.arm.n_dof},), got {q.shape}")
+        q_hand = _hand_rows(o.hand, None if o.q_hand is None else np.asarray(o.q_hand, float)[None], 1,
+                            f"others[{k}] q_hand")
+        T_ep = None if o.T_ee_palm is None else _as_T(o.T_ee_palm, f"others[{k}] T_ee_palm")
+        if q_hand is not None and o.q_hand is not None and not np.all(np.isfinite(o.q_hand)):
+            raise InputError(f"others[{k}] q_hand: expected finite joint angles")
+        out.append(FixedArm(o.arm, q, _as_T(o.T_obj_base, f"others[{k}] T_obj_base"), o.hand,
+                            None if q_hand is None else q_hand[0], T_ep))
+    return out
 
 
 class ArmScene:
@@ -254,7 +293,8 @@ class ArmScene:
         floor: the support plane under the object (its lowest vertex) is an obstacle.
         clearance: [m] a link closer than this to an obstacle counts as a collision.
         mount: the last link (the hand's mount) collides too (on an approach path, away from the grasp).
-        others: ``(arm, q, T_obj_base)`` triples: other arms, fixed at ``q`` (every link an obstacle).
+        others: :class:`FixedArm` entries (or ``(arm, q, T_obj_base)`` triples): other robots, fixed at ``q``
+            (every link, and their hands at ``q_hand``, an obstacle).
         hand: an ``mrjax.models`` hand whose MJCF bodies ride on the end-effector site at ``T_ee_palm`` and
             collide (whatever ``mount``), its joints at :meth:`set_hand`'s angles (default ``hand.q_open``);
             None: the arm alone.
@@ -268,32 +308,21 @@ class ArmScene:
         T_ob = _as_T(T_obj_base, "T_obj_base")
         if not (np.isfinite(clearance) and clearance >= 0):
             raise InputError(f"clearance: expected a finite value >= 0, got {clearance!r}")
-        fixed = []
-        for k, item in enumerate(others):
-            if len(item) != 3:
-                raise InputError(f"others[{k}]: expected an (arm, q, T_obj_base) triple")
-            o_arm, o_q, o_T = item
-            o_q = np.asarray(o_q, dtype=float)
-            if o_q.shape != (o_arm.n_dof,) or not np.all(np.isfinite(o_q)):
-                raise InputError(f"others[{k}]: expected finite joint angles of shape ({o_arm.n_dof},), got "
-                                 f"{o_q.shape}")
-            fixed.append((o_arm, _as_T(o_T, f"others[{k}] T_obj_base"), o_q))
+        fixed = _fixed_arms(others)
         self.arm, self.n, self.clearance = arm, arm.n_dof, float(clearance)
         T_ep = None if T_ee_palm is None else _as_T(T_ee_palm, "T_ee_palm")
         self.model = mujoco.MjModel.from_xml_string(_arm_scene_xml(
             arm, obj, T_ob, floor=floor, clearance=float(clearance), mount=mount,
-            others=[(a, T) for a, T, _ in fixed], hand=hand, T_ee_palm=T_ep))
+            others=fixed, hand=hand, T_ee_palm=T_ep))
         self.data = mujoco.MjData(self.model)
         self.hand = hand
-        off = self.n
         if hand is not None:
-            self._hand_adr = np.array([self.model.jnt_qposadr[mujoco.mj_name2id(
-                self.model, mujoco.mjtObj.mjOBJ_JOINT, "hand_" + j)] for j in hand.joint_names])
+            self._hand_adr = _joint_adr(self.model, ["hand_" + j for j in hand.joint_names])
             self.set_hand(hand.q_open)
-            off += len(hand.joint_names)
-        for a, _, q in fixed:
-            self.data.qpos[off: off + a.n_dof] = q
-            off += a.n_dof
+        for k, o in enumerate(fixed):
+            self.data.qpos[_joint_adr(self.model, [f"other{k}_" + j for j in _arm_joint_names(o.arm)])] = o.q
+            if o.hand is not None:
+                self.data.qpos[_joint_adr(self.model, [f"other{k}_hand_" + j for j in o.hand.joint_names])] = o.q_hand
 
     def set_hand(self, q_hand) -> None:
         """Hold the hand's joints at ``q_hand`` (``(J,)``, e.g. ``hand.joints_for(preshape)``) from now on."""
@@ -546,7 +575,8 @@ def approach_paths(grasps, arm, q_grasp, T_obj_base, obj, *, approach, T_ee_palm
         standoff: [m] the pre-grasp's back-off (> 0).
         q_home: ``(n,)`` the start (default :data:`HOME` of the arm); must be clear of the obstacles.
         floor, clearance: as in :class:`ArmScene`.
-        others: ``(arm, q, T_obj_base)`` triples of other arms fixed at their grasps (sequential execution).
+        others: :class:`FixedArm` entries (or ``(arm, q, T_obj_base)`` triples): other robots fixed at their
+            grasps, with their closed hands (sequential execution).
         step, resolution, max_iters, seed: :func:`mrjax.planning.rrt_connect`'s.
         substeps: IK steps of the final approach (>= 1).
         line_tol: [m] the palm's largest distance from the approach line during the final approach.
