@@ -11,6 +11,7 @@ tasks are weighted, not prioritised, so it cannot state the relative task as a h
 
 from __future__ import annotations
 
+import dataclasses
 import time
 
 import jax
@@ -50,7 +51,8 @@ def _inputs():
 
 
 def _latency(n_calls: int) -> dict:
-    """p50/p90/p99 (us) of one controller step: jit, AOT, AOT with the low-latency options; and a no-op."""
+    """p50/p90/p99 (us) of one controller step: jit, AOT, AOT with the low-latency options (also with the r sin(theta)
+    orientation error, in alternating rounds with the default); and a no-op."""
     from mrjax import control as mc
     from mrjax import hw
 
@@ -66,6 +68,17 @@ def _latency(n_calls: int) -> dict:
         out[key] = percentiles(s * 1e6, ps=(50, 90, 99))
         if key == "jit":
             out["_s_ctrl"] = s
+    # the pose error's cost: the default rotation vector (log map of R_d R^T) against r sin(theta) (the vee of its
+    # skew part), both AOT with the low-latency options, measured in alternating rounds (same machine state)
+    sys_sin = dataclasses.replace(sysm, orientation_error="sin")
+    fn_sin = lambda q, r: mc.step(params, mc.ControlState(q), r, system=sys_sin)[0]  # noqa: E731
+    pair = {"rotvec": hw.compile_low_latency(fn, qs[0], ref), "sin": hw.compile_low_latency(fn_sin, qs[0], ref)}
+    got = {k: [] for k in pair}
+    for _ in range(4):
+        for k, f in pair.items():
+            jax.block_until_ready(f(qs[0], ref))
+            got[k].append(_step_samples(f, args, max(1, n_calls // 4)))
+    out["orientation"] = {k: percentiles(np.concatenate(v) * 1e6, ps=(50, 90, 99)) for k, v in got.items()}
     noop = jax.jit(lambda q: q + 1).lower(qs[0]).compile()
     out["noop"] = percentiles(_step_samples(noop, [(q,) for q in qs], n_calls) * 1e6, ps=(50, 90, 99))
     return out
@@ -171,6 +184,12 @@ def run(quick: bool) -> dict:
                         continue
                     rows.append(dict(what=f"controller step (8.6), {label}, CPU, {dispatch}", size=size, dtype=dtype,
                                      figure=pc[pk], unit=unit, baseline=pq[pk], ratio=pq[pk] / pc[pk]))
+            po = L["orientation"]
+            for pk in ("p50", "p99"):
+                rows.append(dict(what=f"controller step (8.6), AOT, low-latency CPU options, CPU, {dispatch}: pose error "
+                                      "(7.20) as rotation vector (default) vs r sin(theta) (baseline)", size=size,
+                                 dtype=dtype, figure=po["rotvec"][pk], unit=f"us {pk}", baseline=po["sin"][pk],
+                                 ratio=po["sin"][pk] / po["rotvec"][pk]))
             pn = L["noop"]
             rows.append(dict(what=f"floor: a jitted no-op (q + 1), AOT, CPU, {dispatch}", size="13", dtype=dtype,
                              figure=pn["p99"], unit="us p99", p50=pn["p50"], p90=pn["p90"]))
