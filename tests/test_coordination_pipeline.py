@@ -230,7 +230,7 @@ def test_constraints_experiment_filters_unreachable_grasps(provider, tmp_path):
     from mrjax.coordination._constraints import reachable_sets
 
     gs = [provider.grasps("household5", h, N) for h in ("barrett", "jaco")]
-    assert saved["paths"] is True
+    assert saved["paths"] is True and saved["replan"] is True
     for p in res["poses"]:
         sets_c, counts_c = reachable_sets(obj, ["barrett", "jaco"], gs, yaw_deg=p["yaw_deg"])
         sets_n, _ = reachable_sets(obj, ["barrett", "jaco"], gs, yaw_deg=p["yaw_deg"], paths=False)
@@ -243,7 +243,10 @@ def test_constraints_experiment_filters_unreachable_grasps(provider, tmp_path):
         from mrjax.coordination._constraints import _reach, arm_pair_collisions
         from mrjax.coordination._reach import arms_collide, path_collisions
 
-        _, counts_x, extra = arm_pair_collisions(obj, ["barrett", "jaco"], gs, yaw_deg=p["yaw_deg"])
+        replanned = {}
+        _, counts_x, extra = arm_pair_collisions(obj, ["barrett", "jaco"], gs, yaw_deg=p["yaw_deg"],
+                                                 replanned=replanned)
+        _, _, extra_first = arm_pair_collisions(obj, ["barrett", "jaco"], gs, yaw_deg=p["yaw_deg"], replan=False)
         _, masks, qs, arms, bases, aps, hands = _reach(obj, ["barrett", "jaco"], gs, p["yaw_deg"], 0.65, True, True)
         assert counts_x == counts_c and p["arm_pair_collisions"] == int(extra[(0, 1)].sum())
         # each closed hand on its arm at the grasp; the second robot's open hand on its path
@@ -256,7 +259,26 @@ def test_constraints_experiment_filters_unreachable_grasps(provider, tmp_path):
         at_grasp = arms_collide(arms[0], qs[0], bases[0], arms[1], qs[1], bases[1], q_hand_b=h1["closed"], **kw)
         on_path = path_collisions(arms[0], qs[0], bases[0], arms[1], aps[1].paths, bases[1], q_hand_b=h1["open"],
                                   **kw)
-        np.testing.assert_array_equal(extra[(0, 1)], at_grasp | on_path)
+        np.testing.assert_array_equal(extra_first[(0, 1)], at_grasp | on_path)
+        # replanned: the pairs whose second path met the first robot (not already colliding at the grasp) were
+        # planned once more around it; the cleared ones have a path from home to the grasp configuration that the
+        # same check (arms_collide along the path) finds clear
+        tried = {(gi, gj) for (_, _, gi, gj) in replanned}
+        assert tried == {tuple(ij) for ij in np.argwhere(on_path & ~at_grasp)}
+        cleared = np.zeros_like(on_path)
+        for (_, _, gi, gj), path in replanned.items():
+            if path is None:
+                continue
+            cleared[gi, gj] = True
+            from mrjax.coordination._reach import HOME
+
+            np.testing.assert_allclose(path[0], HOME["jaco"], atol=1e-9)
+            np.testing.assert_allclose(path[-1], qs[1][gj], atol=1e-9)
+            assert not path_collisions(arms[0], qs[0][gi][None], bases[0], arms[1], [path], bases[1],
+                                       **{**kw, "q_hand_a": h0["closed"][gi][None]},
+                                       q_hand_b=h1["open"][gj][None])[0, 0]
+        np.testing.assert_array_equal(extra[(0, 1)], at_grasp | (on_path & ~cleared))
+        assert p["replanned"] == [len(replanned), int(cleared.sum())]
         assert not extra[(0, 1)][~masks[0]].any() and not extra[(0, 1)][:, ~masks[1]].any()
         np.testing.assert_array_equal(masks[1], aps[1].ok & np.asarray(sets_n[1].ok))
     with pytest.raises(InputError, match="hands"):

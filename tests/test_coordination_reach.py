@@ -673,3 +673,65 @@ def test_arm_scene_other_robots_hands_are_obstacles(facing_robots):
                                                                 B["q_hand"][0][:2], B["T_ep"])])
     with pytest.raises(InputError, match=r"others\[0\]"):
         ArmScene(A["arm"], A["T_base"], obj, others=[(B["arm"], B["q"][0])])
+
+
+def test_second_robot_replans_around_the_first():
+    """Sequential execution: an LWR4+ + Barrett holds its grasp above a box while a Jaco (+ Jaco hand) moves in.
+    Without replanning, a pair is marked where arms_collide says the robots meet at their grasps or the Jaco's
+    own path (planned alone) passes through the LWR4+ (path_collisions). With replanning, each pair marked by the
+    path alone gets a second path planned around the LWR4+ (FixedArm, closed hand): it runs from the Jaco's home
+    to the grasp configuration, the same check finds it clear of the LWR4+, its RRT part clears the box by the
+    exact capsule-box distances, and exactly the pairs left without such a path stay marked."""
+    from mrjax import models
+    from mrjax.coordination._constraints import MOUNTS, _arm_pairs
+    from mrjax.coordination._reach import HOME, approach_paths, arms_collide, grasp_reachability, path_collisions
+    from mrjax.planning import interpolate
+
+    arm, h, obj, T_obj_base, centre, _, gs = _jaco_box_grasps()
+    jh, bh, lwr = models.load_hand("jaco"), models.load_hand("barrett"), mk.load_arm("kuka_lwr4p")
+    _, q4 = mco.grasp_reachability(gs, arm, T_obj_base, restarts=16, obj=obj, solutions=4)
+    ap = approach_paths(gs, arm, q4, T_obj_base, obj, approach=[0, 0, 1.0], standoff=0.06, seed=1, hand=jh)
+    # the LWR4+ 0.75 m across the box, facing it; its palm near (0.2, 0, 0.45) pointing back at the Jaco
+    T_ep = np.eye(4)
+    T_ep[2, 3] = MOUNTS["barrett"][1]
+    T_b = np.diag([-1.0, -1.0, 1.0, 1.0])
+    T_b[0, 3] = 0.75
+    rng = np.random.default_rng(3)
+    Ts = np.tile(np.eye(4), (16, 1, 1))
+    for k in range(16):
+        z = np.array([-1.0, 0, 0]) + rng.normal(0, 0.3, 3)
+        z /= np.linalg.norm(z)
+        x = np.cross(z, rng.normal(size=3))
+        x /= np.linalg.norm(x)
+        Ts[k, :3, :3] = np.stack([x, np.cross(z, x), z], 1)
+        Ts[k, :3, 3] = [0.2, 0, 0.45] + rng.uniform(-0.1, 0.1, 3)
+    _, q_b = grasp_reachability(_palm_set(Ts, np.zeros((16, len(bh.joint_names))), "barrett"), lwr, T_b,
+                                T_ee_palm=T_ep)
+    q_b = np.asarray(q_b)[np.all(np.isfinite(q_b), axis=1)]
+    closed = bh.joints_for(rng.uniform(bh.preshape_lower, bh.preshape_upper, (len(q_b), bh.n_preshape)))
+    q_j, open_j = ap.q_grasp, jh.joints_for(np.zeros((gs.n, 0)))
+    hands = [dict(hand=bh, T_ee_palm=T_ep, closed=closed, open=closed),
+             dict(hand=jh, T_ee_palm=np.eye(4), closed=open_j, open=open_j)]
+    args = ([lwr, arm], [q_b, q_j], [T_b, T_obj_base], [None, ap], hands)
+    kw = dict(hand_a=bh, T_ee_palm_a=T_ep, hand_b=jh)
+    at_grasp = arms_collide(lwr, q_b, T_b, arm, q_j, T_obj_base, q_hand_a=closed, q_hand_b=open_j, **kw)
+    on_path = path_collisions(lwr, q_b, T_b, arm, ap.paths, T_obj_base, q_hand_a=closed, q_hand_b=open_j, **kw)
+    np.testing.assert_array_equal(_arm_pairs(*args)[(0, 1)], at_grasp | on_path)
+    replanned = {}
+    marked = _arm_pairs(*args, replan=(obj, [None, gs]), replanned=replanned)[(0, 1)]
+    assert {(gi, gj) for (_, _, gi, gj) in replanned} == {tuple(ij) for ij in np.argwhere(on_path & ~at_grasp)}
+    cleared = np.zeros_like(on_path)
+    for (_, _, gi, gj), path in replanned.items():
+        if path is None:
+            continue
+        cleared[gi, gj] = True
+        np.testing.assert_allclose(path[0], HOME["jaco"])
+        np.testing.assert_array_equal(path[-1], q_j[gj])
+        assert not path_collisions(lwr, q_b[gi][None], T_b, arm, [path], T_obj_base, q_hand_a=closed[gi][None],
+                                   q_hand_b=open_j[gj][None], **kw)[0, 0]
+        rrt = path[: len(path) - 4]
+        for gaps, lows in _link_gaps("jaco", np.concatenate([interpolate(a, b, 0.05) for a, b in zip(rrt[:-1], rrt[1:])]),
+                                     centre, h):
+            assert np.all(gaps > -2e-3) and np.all(lows[1:] > -2e-3)
+    np.testing.assert_array_equal(marked, at_grasp | (on_path & ~cleared))
+    assert len(replanned) >= 5 and cleared.sum() >= 3

@@ -77,7 +77,7 @@ def _lift(args) -> int:
     res = lift_experiment(args.object, hands, args.n, approaches=args.approaches.split(","), top=args.top,
                           ps=args.ps, reachable=args.reachable, yaw_deg=args.yaw,
                           arm_collisions=not args.no_arm_collisions, paths=not args.no_paths,
-                          ik_candidates=args.ik_candidates, tables_fn=tf, out=args.out)
+                          ik_candidates=args.ik_candidates, replan=not args.no_replan, tables_fn=tf, out=args.out)
     print(res["markdown"])
     print("\n".join(f"wrote {f}" for f in res["files"]))
     return 0
@@ -91,7 +91,8 @@ def _constraints(args) -> int:
     tf = PipelineTables(backend=args.backend, verbose=not args.quiet)
     res = constraints_experiment(args.object, hands, args.n, n_poses=args.poses, top=args.top, ps=args.ps,
                                  base_distance=args.base_distance, arm_collisions=not args.no_arm_collisions,
-                                 paths=not args.no_paths, ik_candidates=args.ik_candidates, tables_fn=tf,
+                                 paths=not args.no_paths, ik_candidates=args.ik_candidates,
+                                 replan=not args.no_replan, tables_fn=tf,
                                  out=args.out)
     print(res["markdown"])
     print("\n".join(f"wrote {f}" for f in res["files"]))
@@ -138,6 +139,9 @@ def register(subparsers) -> None:
                     help="--reachable: no RRT-Connect approach paths (the arms checked at the grasp only)")
     lp.add_argument("--ik-candidates", type=int, default=4,
                     help="--reachable: distinct IK solutions per grasp tried for a path (1: the first only)")
+    lp.add_argument("--no-replan", action="store_true",
+                    help="--reachable: a pair whose second robot's path meets the first robot is a collision "
+                         "(no second path planned around it)")
     lp.add_argument("--backend", default="mujoco", choices=("mujoco", "mujoco-mp", "mjx"))
     lp.add_argument("--quiet", action="store_true")
     lp.add_argument("--out", default="mrjax_out")
@@ -158,6 +162,9 @@ def register(subparsers) -> None:
                     help="no RRT-Connect approach paths from the arms' home (the arms checked at the grasp only)")
     cp.add_argument("--ik-candidates", type=int, default=4,
                     help="distinct IK solutions per grasp tried for a path (1: the first only, the earlier rule)")
+    cp.add_argument("--no-replan", action="store_true",
+                    help="a pair whose second robot's path meets the first robot is a collision (no second path "
+                         "planned around the first robot at its grasp; the earlier rule)")
     cp.add_argument("--backend", default="mujoco", choices=("mujoco", "mujoco-mp", "mjx"))
     cp.add_argument("--quiet", action="store_true")
     cp.add_argument("--out", default="mrjax_out")

@@ -129,11 +129,16 @@ def _reach(obj, hands, grasps, yaw_deg, base_distance, arm_collisions, paths=Fal
     return _Reach(sets, masks, qs, arms, bases, aps, mounted)
 
 
-def _arm_pairs(arms, qs, bases, aps=None, hands=None) -> dict:
+def _arm_pairs(arms, qs, bases, aps=None, hands=None, *, replan=None, replanned=None) -> dict:
     """``{(i, j): (G_i, G_j) bool}``: the grasp pairs whose robots intersect at their IK solutions ``qs`` (the arms'
     links; with ``hands`` (:class:`_Reach`'s) also each closed hand against the other robot's links) and, with
     approach paths ``aps``, those where robot j's path (j > i: the robots grasp in order), its open hand riding
-    on it, passes through robot i at its grasp (links and closed hand)."""
+    on it, passes through robot i at its grasp (links and closed hand).
+
+    ``replan``: ``(obj, sets)`` (the object and :class:`_Reach`'s grasp sets) to plan robot j's path once more
+    for each such pair, around robot i standing at its grasp (:func:`_replan`); the pair stays marked only when
+    no path is found or the one found fails the same check. ``replanned`` (a dict, or None) receives
+    ``{(i, j, g_i, g_j): path or None}`` for each pair tried."""
     import itertools
 
     from mrjax.coordination._reach import arms_collide, path_collisions
@@ -148,8 +153,44 @@ def _arm_pairs(arms, qs, bases, aps=None, hands=None) -> dict:
             on_path = {**at_grasp, "q_hand_b": hj["open"]}  # robot j moves in with its hand open
         out[(i, j)] = arms_collide(arms[i], qs[i], bases[i], arms[j], qs[j], bases[j], **at_grasp)
         if aps is not None and aps[j] is not None:
-            out[(i, j)] |= path_collisions(arms[i], qs[i], bases[i], arms[j], aps[j].paths, bases[j], **on_path)
+            hit = path_collisions(arms[i], qs[i], bases[i], arms[j], aps[j].paths, bases[j], **on_path)
+            if replan is not None and hands is not None:
+                for gi, gj in np.argwhere(hit & ~out[(i, j)]):
+                    path = _replan(replan, arms, qs, bases, hands, i, j, int(gi), int(gj))
+                    # the same check on the new path: robot j's open hand on it, robot i's closed hand at its grasp
+                    clear = path is not None and not path_collisions(
+                        arms[i], qs[i][gi][None], bases[i], arms[j], [path], bases[j],
+                        **{**on_path, "q_hand_a": hi["closed"][gi][None], "q_hand_b": hj["open"][gj][None]})[0, 0]
+                    if replanned is not None:
+                        replanned[(i, j, int(gi), int(gj))] = path if clear else None
+                    hit[gi, gj] = not clear
+            out[(i, j)] |= hit
     return out
+
+
+def _replan(replan, arms, qs, bases, hands, i, j, gi, gj, seed: int = 1):
+    """Robot j's approach path to its grasp ``gj`` (at ``qs[j][gj]``) planned around robot i standing at its grasp
+    ``gi`` (arm and closed hand: a :class:`mrjax.coordination.FixedArm`), or None (no path, or home in collision
+    with robot i)."""
+    from mrjax.coordination._reach import HOME, ArmScene, FixedArm, approach_paths
+
+    obj, sets = replan
+    hi, hj = hands[i], hands[j]
+    other = FixedArm(arms[i], qs[i][gi], bases[i], hi["hand"], hi["closed"][gi], hi["T_ee_palm"])
+    home = np.asarray(HOME[arms[j].name], dtype=float)
+    if ArmScene(arms[j], bases[j], obj, mount=True, others=[other], hand=hj["hand"], T_ee_palm=hj["T_ee_palm"])(
+            home[None])[0]:
+        return None
+    q = np.full_like(np.asarray(qs[j], dtype=float), np.nan)
+    q[gj] = qs[j][gj]
+    ap = approach_paths(sets[j], arms[j], q, bases[j], obj, approach=hj["hand"].approach_axis,
+                        T_ee_palm=hj["T_ee_palm"], hand=hj["hand"], others=[other], seed=seed + 104729 * gi)
+    return ap.paths[gj] if ap.ok[gj] else None
+
+
+def _replan_counts(replanned: dict) -> list[int]:
+    """``[tried, cleared]``: the pairs :func:`_arm_pairs` planned once more and those that got a clear path."""
+    return [len(replanned), sum(p is not None for p in replanned.values())]
 
 
 def _pair_count(extra: dict) -> int:
@@ -170,24 +211,27 @@ def reachable_sets(obj, hands: Sequence[str], grasps: Sequence, *, yaw_deg: floa
 
 def arm_pair_collisions(obj, hands: Sequence[str], grasps: Sequence, *, yaw_deg: float = 0.0,
                         base_distance: float = 0.65, arm_collisions: bool = True, paths: bool = True,
-                        ik_candidates: int = 4):
+                        ik_candidates: int = 4, replan: bool = True, replanned: dict | None = None):
     """:func:`reachable_sets` with the collisions between robots: ``(sets, counts, extra)``, where
     ``extra[(i, j)]`` (``(G_i, G_j)`` bool) marks the grasp pairs whose arm configurations intersect, each closed
     hand on its arm included (:func:`mrjax.coordination._reach.arms_collide`; hand against hand is the tables'
     own check), or, with ``paths``, where robot j's approach path (its open hand on it) passes through robot i's
     arm or closed hand at its grasp (:func:`mrjax.coordination._reach.path_collisions`; the robots grasp in
-    order); for :func:`mrjax.coordination.quality_tables`' ``extra_collisions``. Without ``arm_collisions`` no
-    pair is marked."""
+    order) and, with ``replan``, robot j finds no other path around robot i standing at its grasp (its path
+    planned once more with robot i as a :class:`mrjax.coordination.FixedArm`; ``replanned``, a dict, receives
+    ``{(i, j, g_i, g_j): path or None}`` for each pair tried); for :func:`mrjax.coordination.quality_tables`'
+    ``extra_collisions``. Without ``arm_collisions`` no pair is marked."""
     r = _reach(obj, list(hands), grasps, yaw_deg, base_distance, arm_collisions, paths, ik_candidates=ik_candidates)
-    extra = _arm_pairs(r.arms, r.qs, r.bases, r.aps, r.hands) if arm_collisions else {}
+    extra = _arm_pairs(r.arms, r.qs, r.bases, r.aps, r.hands, replan=(obj, r.sets) if replan else None,
+                       replanned=replanned) if arm_collisions else {}
     return r.sets, [int(m.sum()) for m in r.masks], extra
 
 
 def constraints_experiment(obj: str = "table_1.9kg", hands: Sequence[str] = ("barrett", "jaco"),
                            n_hypotheses: int = 30, *, n_poses: int = 8, approaches: Sequence[str] = ("CZ", "DI", "DA", "DE"),
                            top: int = 3, ps: float = 0.5, base_distance: float = 0.65, min_reachable: int = 2,
-                           arm_collisions: bool = True, paths: bool = True, ik_candidates: int = 4, tables_fn=None,
-                           out=None) -> dict:
+                           arm_collisions: bool = True, paths: bool = True, ik_candidates: int = 4,
+                           replan: bool = True, tables_fn=None, out=None) -> dict:
     """Table 6.1 in simulation: top-``top`` ε of each approach as % of the pose's maximum, over reachable poses.
 
     Args:
@@ -210,6 +254,9 @@ def constraints_experiment(obj: str = "table_1.9kg", hands: Sequence[str] = ("ba
         ik_candidates: with paths, up to this many distinct collision-free IK solutions per grasp are tried in
             turn (:func:`mrjax.coordination.grasp_reachability`'s ``solutions``): a grasp is lost only when none
             has a path (1: the first solution only, the earlier rule).
+        replan: with paths, a pair whose second robot's path passes through the first robot is a collision only
+            when no other path is found for the second robot around the first one standing at its grasp (planned
+            once more per such pair); False: the first path decides (the earlier rule).
         tables_fn: a :class:`PipelineTables` (default: MuJoCo C closing).
         out: folder for ``constraints_experiment/results.json`` and ``table.md``, or None.
 
@@ -235,11 +282,13 @@ def constraints_experiment(obj: str = "table_1.9kg", hands: Sequence[str] = ("ba
     poses = []
     for k in range(int(n_poses)):
         yaw_deg = 360.0 * k / n_poses
+        replanned = {}
         filtered, counts, extra = arm_pair_collisions(o, hands, grasps, yaw_deg=yaw_deg, base_distance=base_distance,
                                                       arm_collisions=arm_collisions, paths=paths,
-                                                      ik_candidates=ik_candidates)
+                                                      ik_candidates=ik_candidates, replan=replan,
+                                                      replanned=replanned)
         entry = {"yaw_deg": yaw_deg, "reachable": counts, "kept": min(counts) >= min_reachable, "top": {},
-                 "arm_pair_collisions": _pair_count(extra)}
+                 "arm_pair_collisions": _pair_count(extra), "replanned": _replan_counts(replanned)}
         if entry["kept"]:
             tables = quality_tables(filtered, "epsilon", hands=hand_models, obj=o, extra_collisions=extra)
             true = np.asarray(tables.true)
@@ -264,13 +313,15 @@ def constraints_experiment(obj: str = "table_1.9kg", hands: Sequence[str] = ("ba
              "|---|" + "---|" * top]
     for a in approaches:
         lines.append(f"| {a} | " + " | ".join(fmt(v) for v in average[a]) + " |")
-    lines += ["", "| pose (yaw) | reachable grasps per robot | grasp pairs with colliding arms | kept |", "|---|---|---|---|"]
+    lines += ["", "| pose (yaw) | reachable grasps per robot | grasp pairs with colliding arms | pairs replanned "
+              "(tried / cleared) | kept |", "|---|---|---|---|---|"]
     for p in poses:
         lines.append(f"| {p['yaw_deg']:.0f}° | {p['reachable']} | {p['arm_pair_collisions']} | "
-                     f"{'yes' if p['kept'] else 'no'} |")
+                     f"{p['replanned'][0]} / {p['replanned'][1]} | {'yes' if p['kept'] else 'no'} |")
     md = "\n".join(lines) + "\n"
     result = {"object": _model_name(obj), "hands": hands, "arms": [MOUNTS[h][0] for h in hands],
               "n_hypotheses": int(n_hypotheses), "ps": float(ps), "base_distance": float(base_distance),
               "arm_collisions": bool(arm_collisions), "paths": bool(paths and arm_collisions),
-              "ik_candidates": int(ik_candidates) if paths and arm_collisions else 1, "source": "pipeline", "poses": poses, "average": average, "markdown": md, "files": []}
+              "ik_candidates": int(ik_candidates) if paths and arm_collisions else 1,
+              "replan": bool(replan and paths and arm_collisions), "source": "pipeline", "poses": poses, "average": average, "markdown": md, "files": []}
     return save_result(result, out, "constraints_experiment")

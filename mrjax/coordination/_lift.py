@@ -71,7 +71,8 @@ def _spearman(a, b) -> Optional[float]:
 def lift_experiment(obj: str = "table_1.9kg", hands: Sequence[str] = ("barrett", "jaco"), n_hypotheses: int = 30, *,
                     approaches: Sequence[str] = LIFT_APPROACHES, top: int = 3, ps: float = 0.5, config=None,
                     reachable: bool = False, yaw_deg=None, base_distance: float = 0.65, arm_collisions: bool = True,
-                    paths: bool = True, ik_candidates: int = 4, tables_fn=None, out=None) -> dict:
+                    paths: bool = True, ik_candidates: int = 4, replan: bool = True, tables_fn=None,
+                    out=None) -> dict:
     """Ch. 6.2.5 (Tables 6.2-6.3) in simulation: M1-M5 of each approach's top cooperative grasps, beside ε.
 
     Args:
@@ -97,6 +98,8 @@ def lift_experiment(obj: str = "table_1.9kg", hands: Sequence[str] = ("barrett",
             (its open hand on it) passes through the first robot's arm or closed hand is a collision.
         ik_candidates: with paths, distinct IK solutions tried per grasp (as in
             :func:`mrjax.coordination.constraints_experiment`).
+        replan: with paths, the second robot's path planned once more around the first robot at its grasp before
+            a pair counts as a collision (as in :func:`mrjax.coordination.constraints_experiment`).
         tables_fn: a :class:`mrjax.coordination._pipeline.PipelineTables` (default: MuJoCo C closing).
         out: folder for ``lift_experiment/results.json`` and ``table.md`` (written atomically), or None.
 
@@ -120,7 +123,7 @@ def lift_experiment(obj: str = "table_1.9kg", hands: Sequence[str] = ("barrett",
     o = tf.object(obj)
     pose = None
     if reachable:
-        from mrjax.coordination._constraints import _arm_pairs, _pair_count, _reach
+        from mrjax.coordination._constraints import _arm_pairs, _pair_count, _reach, _replan_counts
         from mrjax.coordination._tables import quality_tables
 
         yaws = [float(yaw_deg)] if yaw_deg is not None else [45.0 * k for k in range(8)]
@@ -129,11 +132,14 @@ def lift_experiment(obj: str = "table_1.9kg", hands: Sequence[str] = ("barrett",
         # the pose where the fewest reachable grasps of any robot is largest; the arms' pairs only there
         y, r = max(options, key=lambda t: min(int(m.sum()) for m in t[1].masks))
         grasps, counts = r.sets, [int(m.sum()) for m in r.masks]
-        extra = _arm_pairs(r.arms, r.qs, r.bases, r.aps, r.hands) if arm_collisions else {}
+        replanned = {}
+        extra = _arm_pairs(r.arms, r.qs, r.bases, r.aps, r.hands, replan=(o, r.sets) if replan else None,
+                           replanned=replanned) if arm_collisions else {}
         pose = {"yaw_deg": y, "reachable": counts, "base_distance": float(base_distance),
                 "arm_collisions": bool(arm_collisions), "paths": bool(paths and arm_collisions),
                 "ik_candidates": int(ik_candidates) if paths and arm_collisions else 1,
-                "arm_pair_collisions": _pair_count(extra)}
+                "arm_pair_collisions": _pair_count(extra), "replan": bool(replan and paths and arm_collisions),
+                "replanned": _replan_counts(replanned)}
         tables = quality_tables(grasps, "epsilon", hands=hand_models, obj=o, extra_collisions=extra)
     else:
         tables = tf(obj, hands, n_hypotheses)
