@@ -17,6 +17,7 @@ frame). Written here because reachability of a grasp set is glue between mrjax's
 from __future__ import annotations
 
 import dataclasses
+import functools
 from typing import NamedTuple
 
 import numpy as np
@@ -141,14 +142,22 @@ def _mark_unreachable(grasps, reach):
 
 
 def _arm_mjcf(arm):
-    """The parsed MJCF root of ``arm``'s model in ``data/arms/`` (its links' collision geometry)."""
+    """The parsed MJCF root of ``arm``'s model in ``data/arms/`` (its links' collision geometry): a fresh copy the
+    caller may change (the file is parsed once per arm name)."""
+    import copy
+
+    return copy.deepcopy(_parsed_arm_mjcf(arm.name))
+
+
+@functools.lru_cache(maxsize=None)
+def _parsed_arm_mjcf(name: str):
     import xml.etree.ElementTree as ET
 
     from mrjax.kinematics._dh import DATA_ARMS
 
-    path = DATA_ARMS / f"{arm.name}.xml"
+    path = DATA_ARMS / f"{name}.xml"
     if not path.exists():
-        raise InputError(f"arm: expected an arm of data/arms/ (its MJCF gives the link geometry), got {arm.name!r}")
+        raise InputError(f"arm: expected an arm of data/arms/ (its MJCF gives the link geometry), got {name!r}")
     return ET.parse(path).getroot()
 
 
@@ -510,7 +519,7 @@ def arms_collide(arm_a, q_a, T_obj_base_a, arm_b, q_b, T_obj_base_b, *, hand_a=N
 
 def _arm_joint_names(arm) -> list[str]:
     """The arm's joint names in its MJCF (``data/arms/``), in tree order."""
-    return [j.get("name") for j in _arm_mjcf(arm).find("worldbody").iter("joint")]
+    return [j.get("name") for j in _parsed_arm_mjcf(arm.name).find("worldbody").iter("joint")]
 
 
 #: Start configurations of the approach paths (arm pointing up, clear of a floor-standing object beside it):
