@@ -171,21 +171,23 @@ def _arm_pairs(arms, qs, bases, aps=None, hands=None, *, replan=None, replanned=
 def _replan(replan, arms, qs, bases, hands, i, j, gi, gj, seed: int = 1):
     """Robot j's approach path to its grasp ``gj`` (at ``qs[j][gj]``) planned around robot i standing at its grasp
     ``gi`` (arm and closed hand: a :class:`mrjax.coordination.FixedArm`), or None (no path, or home in collision
-    with robot i)."""
-    from mrjax.coordination._reach import HOME, ArmScene, FixedArm, approach_paths
+    with robot i). Only grasp ``gj`` is planned (a one-grasp set); its RRT seed is the one :func:`approach_paths`
+    gives it in the whole set."""
+    import jax
+
+    from mrjax.coordination._reach import FixedArm, _HomeBlocked, approach_paths
 
     obj, sets = replan
     hi, hj = hands[i], hands[j]
     other = FixedArm(arms[i], qs[i][gi], bases[i], hi["hand"], hi["closed"][gi], hi["T_ee_palm"])
-    home = np.asarray(HOME[arms[j].name], dtype=float)
-    if ArmScene(arms[j], bases[j], obj, mount=True, others=[other], hand=hj["hand"], T_ee_palm=hj["T_ee_palm"])(
-            home[None])[0]:
+    one = jax.tree.map(lambda x: x[gj:gj + 1], sets[j])
+    try:
+        ap = approach_paths(one, arms[j], np.asarray(qs[j], dtype=float)[gj:gj + 1], bases[j], obj,
+                            approach=hj["hand"].approach_axis, T_ee_palm=hj["T_ee_palm"], hand=hj["hand"],
+                            others=[other], seed=seed + 104729 * gi + gj)
+    except _HomeBlocked:
         return None
-    q = np.full_like(np.asarray(qs[j], dtype=float), np.nan)
-    q[gj] = qs[j][gj]
-    ap = approach_paths(sets[j], arms[j], q, bases[j], obj, approach=hj["hand"].approach_axis,
-                        T_ee_palm=hj["T_ee_palm"], hand=hj["hand"], others=[other], seed=seed + 104729 * gi)
-    return ap.paths[gj] if ap.ok[gj] else None
+    return ap.paths[0] if ap.ok[0] else None
 
 
 def _replan_counts(replanned: dict) -> list[int]:

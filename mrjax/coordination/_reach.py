@@ -268,6 +268,10 @@ class FixedArm(NamedTuple):
     T_ee_palm: np.ndarray | None = None
 
 
+class _HomeBlocked(InputError):
+    """:func:`approach_paths`' home configuration collides (the replanning around another robot catches it)."""
+
+
 def _fixed_arms(others) -> list[FixedArm]:
     """``others`` checked: :class:`FixedArm` entries with float arrays (hand angles filled in)."""
     out = []
@@ -279,11 +283,12 @@ def _fixed_arms(others) -> list[FixedArm]:
         q = np.asarray(o.q, dtype=float)
         if q.shape != (o.arm.n_dof,) or not np.all(np.isfinite(q)):
             raise InputError(f"others[{k}]: expected finite joint angles of shape ({o.arm.n_dof},), got {q.shape}")
+        if o.hand is not None and o.q_hand is not None and not np.all(np.isfinite(np.asarray(o.q_hand, float))):
+            # checked before _hand_rows, which puts the open hand into non-finite rows
+            raise InputError(f"others[{k}] q_hand: expected finite joint angles")
         q_hand = _hand_rows(o.hand, None if o.q_hand is None else np.asarray(o.q_hand, float)[None], 1,
                             f"others[{k}] q_hand")
         T_ep = None if o.T_ee_palm is None else _as_T(o.T_ee_palm, f"others[{k}] T_ee_palm")
-        if q_hand is not None and o.q_hand is not None and not np.all(np.isfinite(o.q_hand)):
-            raise InputError(f"others[{k}] q_hand: expected finite joint angles")
         out.append(FixedArm(o.arm, q, _as_T(o.T_obj_base, f"others[{k}] T_obj_base"), o.hand,
                             None if q_hand is None else q_hand[0], T_ep))
     return out
@@ -638,7 +643,7 @@ def approach_paths(grasps, arm, q_grasp, T_obj_base, obj, *, approach, T_ee_palm
     hand_only = None if hand is None else ArmScene(arm, T_ob, obj, floor=floor, clearance=clearance, mount=False,
                                                    others=others, hand=hand, T_ee_palm=T_ep)
     if full(q_home[None])[0]:
-        raise InputError("q_home: the home configuration collides with the object, the floor or another arm")
+        raise _HomeBlocked("q_home: the home configuration collides with the object, the floor or another arm")
     pre = None
     if hand is not None:
         pre = np.asarray(grasps.preshape, dtype=float).reshape(G, -1)
