@@ -1,7 +1,9 @@
-"""``mrjax control case I|II|III|A|B|C|D``, ``mrjax control tune`` and ``mrjax control loop``.
+"""``mrjax control case I|II|III|A|B|C|D``, ``mrjax control tune``, ``mrjax control loop`` and ``mrjax control bridge``.
 
 Ch. 8 reproductions, gain tuning, and the controller run through :mod:`mrjax.hw`'s
-fixed-rate loop on the simulated Jaco + LWR4+ pair (with its per-tick latency).
+fixed-rate loop on the simulated Jaco + LWR4+ pair (with its per-tick latency), in
+process or behind a UDP bridge (``bridge`` serves the pair in real time, ``loop --udp``
+drives it).
 """
 
 from __future__ import annotations
@@ -39,8 +41,21 @@ def register(subparsers) -> None:
     lp.add_argument("--realtime", action="store_true", help="garbage collector off and SCHED_FIFO (priority 50) in the loop")
     lp.add_argument("--async-dispatch", action="store_true",
                     help="keep JAX's default asynchronous CPU dispatch (default: synchronous, shorter calls)")
+    lp.add_argument("--stale-periods", type=float, default=3.0,
+                    help="the watchdog stops the arms when the joint state is older than this many periods")
+    lp.add_argument("--udp", default=None, metavar="HOST:PORT",
+                    help="drive the arms behind a UDP bridge (mrjax.hw.UdpArm; e.g. `mrjax control bridge`) in real "
+                         "time instead of the in-process simulated pair")
     lp.add_argument("--out", default="control_out")
     lp.set_defaults(func=_loop)
+    br = sub.add_parser("bridge", help="serve the simulated Jaco + LWR4+ pair of a case over UDP in real time "
+                                       "(mrjax.hw.UdpArmServer), for `mrjax control loop --udp`")
+    br.add_argument("--case", default="A", choices=["A", "B", "C", "D"])
+    br.add_argument("--listen", default="127.0.0.1:0", metavar="HOST:PORT", help="port 0: a free one (printed)")
+    br.add_argument("--rate", type=float, default=500.0, help="joint-state rate [Hz]")
+    br.add_argument("--command-timeout", type=float, default=0.05, help="[s] the arms stop without commands")
+    br.add_argument("--duration", type=float, default=None, help="[s] serve this long (default: until SIGINT/SIGTERM)")
+    br.set_defaults(func=_bridge)
     p.set_defaults(func=lambda a: p.print_help() or 2)
 
 
@@ -66,20 +81,29 @@ def _loop(args: argparse.Namespace) -> int:
         raise InputError(f"--rate: expected a positive rate in Hz, got {args.rate}")
     case = mc.dual_arm_case(args.case, dt=1.0 / args.rate)
     s = case.system
-    pa, qa = hw.base_pose(s.T_world_ba)
-    pb, qb = hw.base_pose(s.T_world_bb)
-    q0 = np.asarray(case.q0)
-    pair = hw.SimArmPair(("jaco", "kuka_lwr4p"), base_pos=(pa, pb), base_quat=(qa, qb), q0=(q0[:6], q0[6:]))
-    robot = hw.CombinedArm(pair.handles)
+    if args.udp is None:
+        pair, robot = _sim_pair(case)
+        clock = pair.clock
+    else:
+        clock = hw.MonotonicClock()
+        robot = hw.UdpArm(args.udp, clock=clock)
+        if robot.n_dof != 13:
+            robot.close()
+            raise InputError(f"--udp: expected the Jaco + LWR4+ pair (13 joints) behind {args.udp}, got "
+                             f"{robot.name!r} with {robot.n_dof}")
     policy = hw.controller_policy(case.params, s, case.references, case.dt)
     P_R = np.asarray(case.reference_at(0).T_ae_be)[:3, 3]
     states = []
-    rep = hw.run_fixed_rate(
-        policy, robot, 0,
-        config=hw.LoopConfig(rate_hz=args.rate, max_ticks=args.ticks, realtime=args.realtime,
-                             rt_priority=50 if args.realtime else None),
-        clock=pair.clock, on_tick=lambda tick, st, cmd, cs: states.append(np.asarray(st.q).copy()),
-    )
+    try:
+        rep = hw.run_fixed_rate(
+            policy, robot, 0,
+            config=hw.LoopConfig(rate_hz=args.rate, max_ticks=args.ticks, realtime=args.realtime,
+                                 rt_priority=50 if args.realtime else None, stale_periods=args.stale_periods),
+            clock=clock, on_tick=lambda tick, st, cmd, cs: states.append(np.asarray(st.q).copy()),
+        )
+    finally:
+        if args.udp is not None:
+            robot.close()
     err = 0.0
     if states:
         Q = np.stack(states)
@@ -88,6 +112,7 @@ def _loop(args: argparse.Namespace) -> int:
     summ = rep.summary()
     res = {
         "case": args.case,
+        "transport": "in-process" if args.udp is None else f"udp {args.udp}",
         "rate_hz": args.rate,
         "ticks": summ["ticks"],
         "fault": summ["fault"],
@@ -104,6 +129,41 @@ def _loop(args: argparse.Namespace) -> int:
     atomic_write_json(Path(args.out) / f"loop_{args.case}.json", res)
     print(json.dumps(res, indent=2, default=str))
     return 0 if rep.fault is None else 1
+
+
+def _sim_pair(case):
+    """The simulated Jaco + LWR4+ pair of a Ch. 8.4 case (its bases and start), and the pair as one robot."""
+    import numpy as np
+
+    from mrjax import hw
+
+    s = case.system
+    pa, qa = hw.base_pose(s.T_world_ba)
+    pb, qb = hw.base_pose(s.T_world_bb)
+    q0 = np.asarray(case.q0)
+    pair = hw.SimArmPair(("jaco", "kuka_lwr4p"), base_pos=(pa, pb), base_quat=(qa, qb), q0=(q0[:6], q0[6:]))
+    return pair, hw.CombinedArm(pair.handles)
+
+
+def _bridge(args: argparse.Namespace) -> int:
+    import signal
+
+    from mrjax import control as mc
+    from mrjax import hw
+
+    pair, robot = _sim_pair(mc.dual_arm_case(args.case))
+    server = hw.UdpArmServer(robot, args.listen, rate_hz=args.rate, command_timeout=args.command_timeout,
+                             on_period=pair.clock.sleep_until)  # the physics follows the wall clock
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda *_: server.shutdown())
+    print(json.dumps({"listening": f"{server.address[0]}:{server.address[1]}", "arm": robot.name,
+                      "n_dof": robot.n_dof}), flush=True)
+    try:
+        stats = server.serve(duration=args.duration)
+    finally:
+        server.close()
+    print(json.dumps({"stats": stats, "sim_time_s": float(pair.data.time)}), flush=True)
+    return 0
 
 
 def _build(name, **kw):

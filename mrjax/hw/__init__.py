@@ -11,11 +11,16 @@
 - :func:`use_synchronous_cpu_dispatch`, :func:`low_latency_jit`, :func:`compile_low_latency`
   — shorter batch-1 calls on a CPU (run computations on the calling thread; no
   thread pool for the controller's small products).
+- :class:`UdpArm`, :class:`UdpArmServer` — the loop in one process, the arm behind a UDP
+  bridge in another (a small documented protocol: command timeout, one controller at a
+  time, stale and malformed datagrams dropped; :mod:`mrjax.hw._udp`).
 - :class:`SimArmPair` — a MuJoCo arm pair with low-level velocity servos of
   different quality (the Jaco's was fixed and slow) and a simulated clock.
 
-Transports to real controllers (ROS 2, Kinova Kortex, KUKA FRI) are not part
-of this release: each needs its vendor SDK, which is not on PyPI.
+Vendor transports (ROS 2, Kinova Kortex, KUKA FRI) are not part of this release:
+each needs its vendor SDK, which is not on PyPI. A bridge beside the robot that
+speaks the UDP protocol (a few dozen lines of C++ in an FRI or Kortex loop, or
+:class:`UdpArmServer` around the SDK's Python binding) connects one.
 """
 
 from mrjax.hw._interface import ArmInterface, CombinedArm, JointState
@@ -29,6 +34,7 @@ from mrjax.hw._latency import (
 from mrjax.hw._loop import LoopConfig, LoopReport, MonotonicClock, clamp_command, realtime, run_fixed_rate
 from mrjax.hw._policy import base_pose, controller_policy
 from mrjax.hw._sim import SimArmPair, SimClock
+from mrjax.hw._udp import UdpArm, UdpArmServer
 
 __all__ = [
     "LOW_LATENCY_CPU_OPTIONS",
@@ -42,6 +48,8 @@ __all__ = [
     "base_pose",
     "controller_policy",
     "SimClock",
+    "UdpArm",
+    "UdpArmServer",
     "clamp_command",
     "compile_low_latency",
     "cpu_dispatch_is_synchronous",

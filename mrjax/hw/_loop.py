@@ -205,7 +205,8 @@ def run_fixed_rate(
 
     Args:
         controller: a jitted function ``(controller_state, q, qdot, t) ->
-            (qdot_cmd (n,), new_controller_state)``; compiled here before the loop.
+            (qdot_cmd (n,), new_controller_state)``; compiled here before the loop; ``t`` is the seconds since the
+            loop's start on ``clock``, counted from after the compilation.
         robot: the arm backend (e.g. a :class:`~mrjax.hw.CombinedArm`).
         controller_state: the controller's carried state (pytree), if any.
         config: rate, watchdog and limit settings.
@@ -237,7 +238,6 @@ def run_fixed_rate(
         return report
 
     state = robot.read()
-    t_start = clock.now()
     try:
         t0 = time.perf_counter()
         # Two warm-up calls: the second sees the state type the controller returns
@@ -252,6 +252,9 @@ def run_fixed_rate(
     if np.shape(cmd) != (n,):
         return fault(f"controller returned a command of shape {np.shape(cmd)}, expected ({n},)")
 
+    # the controller's time starts after compiling: on a real-time clock the compile takes seconds, which the
+    # first tick must not see (a reference sampled at t would have jumped ahead by them)
+    t_start = clock.now()
     rt = realtime(config.rt_priority) if config.realtime else contextlib.nullcontext()
     with rt as rt_info:
         report.realtime = rt_info
