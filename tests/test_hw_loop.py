@@ -109,6 +109,26 @@ def test_watchdog_trips_on_stale_state():
     assert arm.stopped == 1 and np.allclose(arm.commands[-1], 0.0)
 
 
+def test_controller_time_starts_after_compiling():
+    """On a real-time clock the compile takes seconds; the first tick's t must not include them (a reference
+    sampled at t would start ahead of the robot)."""
+    import time
+
+    clock = hw.MonotonicClock()
+    arm = FakeArm(clock)
+    ts = []
+
+    @jax.jit
+    def ctrl(s, q, qd, t):
+        time.sleep(0.3)  # at trace time: a slow compile
+        return jnp.zeros_like(q), t
+
+    rep = hw.run_fixed_rate(ctrl, arm, 0.0, config=hw.LoopConfig(rate_hz=100, max_ticks=5, stale_periods=50),
+                            clock=clock, on_tick=lambda k, st, cmd, t: ts.append(float(t)))
+    assert rep.fault is None and rep.compile_s >= 0.3
+    assert 0.0 <= ts[0] < 0.05 and ts[-1] < 0.3, ts  # ticks 10 ms apart from 0
+
+
 def test_exception_in_controller_stops_the_arm():
     clock = FakeClock()
     arm = FakeArm(clock)
