@@ -175,8 +175,8 @@ class UdpArm:
         while self.n_dof is None:
             left = t_end - self.clock.now()
             if left <= 0:
-                raise TimeoutError(f"UdpArm: no INFO from the bridge at {where} within {timeout} s (is it running? "
-                                   "see mrjax.hw.UdpArmServer)")
+                raise TimeoutError(f"UdpArm: no INFO from the bridge at {where} within {timeout} s (is it running, and "
+                                   "not serving another controller? see mrjax.hw.UdpArmServer)")
             self._send(HELLO, 0)
             if select.select([self._sock], [], [], min(0.05, left))[0]:
                 self._drain(info=True)
