@@ -56,6 +56,17 @@ def _pair_schedules(rng, G, chunk):
             out[i]["baseline"] = out[i + 1]["figure"]
             out[i]["ratio"] = out[i + 1]["figure"] / out[i]["figure"]
         out[0]["max_abs_diff"] = float(max(np.max(np.abs(vals[None] - vals[k])) for k in (32, 0)))
+        # only the valid pairs (each robot's own grasp force closure, Ch. 3.4) against the whole table
+        def h():
+            return mq.pair_table(wss[0], wss[1], chunk_size=chunk, shard=False, only_valid=True)
+
+        tv = h()
+        valid = np.asarray(tv.valid)
+        t = timeit(lambda: jax.block_until_ready(h().value), repeat=2, warmup=0)
+        out.append(dict(what="exact C-epsilon pair table, only the valid pairs (only_valid=True)",
+                        size=f"{G}^2 = {G * G} pairs x 48 wrenches, {valid.mean():.1%} valid", dtype="float64",
+                        figure=t["best"], unit="s", baseline=out[0]["figure"], ratio=out[0]["figure"] / t["best"],
+                        max_abs_diff_valid=float(np.max(np.abs(np.asarray(tv.value) - vals[None])[valid]))))
         # an own-embodiment table (one grasp set for both robots): the sorted pairs only, mirrored, vs the full grid
         w = wss[0]
         sym = {}
@@ -144,11 +155,13 @@ def run(quick: bool) -> dict:
                     single = [timed("single", lambda w=w: np.asarray(mq.single_table(w).value)) for w in wss]
                     return tables_and_plan(single, own, true)
 
-                def merged():  # the tables of each robot count in one stream (tuple_tables, as quality_tables)
+                def merged(only_valid=False):  # the tables of each robot count in one stream (as quality_tables)
                     def values(groups, **kw):
                         return [np.asarray(t.value) for t in mq.tuple_tables(groups, "epsilon", chunk_size=chunk, **kw)]
 
-                    triples = timed("true + own triples", lambda: values([wss] + [[w] * 3 for w in wss]))
+                    # only_valid: the true table's valid triples only (quality_tables(only_valid=True))
+                    triples = timed("true + own triples", lambda: values([wss] + [[w] * 3 for w in wss],
+                                                                         only_valid=[only_valid] + [False] * 3))
                     pairs = timed("own pairs", lambda: values([[w, w] for w in wss]))
                     single = timed("single", lambda: values([[w] for w in wss], torque_scale="own"))
                     return tables_and_plan(single, [[p, t] for p, t in zip(pairs, triples[1:])], triples[0])
@@ -160,6 +173,8 @@ def run(quick: bool) -> dict:
                 # call per table, once to compile and once measured.
                 for how, fn, labels in (("tuple_tables, merged per robot count", merged,
                                          ("first call", "second call, kernels compiled")),
+                                        ("the same, true table over valid triples only (only_valid)",
+                                         lambda: merged(True), ("first call", "second call, kernels compiled")),
                                         ("separate tuple_table calls (baseline)", separate,
                                          (None, "second call, kernels compiled"))):
                     for label in labels:
@@ -205,7 +220,8 @@ def run(quick: bool) -> dict:
     return {
         "title": "Three robots: exact cooperative tables and all approaches",
         "rows": rows,
-        "notes": (f"Random 3-contact grasps (8 edges, mu 0.4-1.0) per robot; combined torque scale (3.20) over the "
+        "notes": (f"Random 3-contact grasps (8 edges, mu 0.4-1.0) per robot (about a third of them force closure, "
+                  f"so about 4 % of the triples valid); combined torque scale (3.20) over the "
                   f"triple; chunk {chunk}; the qhull row's ratio is qhull-extrapolated time / mrjax float64 time; "
                   "max_abs_diff compares the mrjax table with qhull on the subset."),
     }

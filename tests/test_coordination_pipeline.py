@@ -305,3 +305,31 @@ def test_quality_tables_extra_collisions(provider):
         mco.quality_tables(gs, hands=hands, obj=obj, extra_collisions={(1, 0): extra.T})
     with pytest.raises(InputError, match="extra_collisions"):
         mco.quality_tables(gs, hands=hands, obj=obj, extra_collisions={(0, 1): extra[:1]})
+
+
+def test_only_valid_true_table_changes_no_decision(provider):
+    """quality_tables(only_valid=True) skips the true table's invalid combinations (value 0 there): the valid
+    values are the full table's bitwise, the own tables are untouched, and every approach chooses and scores the
+    same, for every PS and both execution rules."""
+    gb, gj = provider.grasps("household5", "barrett", N), provider.grasps("household5", "jaco", N)
+    hands, obj = [provider.hand("barrett"), provider.hand("jaco")], provider.object("household5")
+    full = mco.quality_tables([gb, gj], "epsilon", hands=hands, obj=obj)
+    part = mco.quality_tables([gb, gj], "epsilon", hands=hands, obj=obj, only_valid=True)
+    valid = np.asarray(full.valid)
+    assert valid.any() and (~valid).any() and np.asarray(full.true)[~valid].any()  # something to skip
+    np.testing.assert_array_equal(np.asarray(part.valid), valid)
+    assert np.asarray(part.true)[valid].tobytes() == np.asarray(full.true)[valid].tobytes()
+    assert not np.asarray(part.true)[~valid].any()
+    for a, b in zip(full.own, part.own):
+        assert all(np.asarray(x).tobytes() == np.asarray(y).tobytes() for x, y in zip(a, b))
+    for ps in (0.1, 0.5, 0.9):
+        for execution in ("physical", "own_model"):
+            p, q = mco.plan_all(full, ps=ps, execution=execution), mco.plan_all(part, ps=ps, execution=execution)
+            for f in ("choice", "quality", "percent", "ok"):
+                np.testing.assert_array_equal(np.asarray(getattr(p, f)), np.asarray(getattr(q, f)), err_msg=f)
+    # one GraspSet for both robots: the true table is robot 1's own table too, and stays whole
+    same = mco.quality_tables([gb, gb], "epsilon", hands=[hands[0]] * 2, obj=obj, only_valid=True)
+    ref = mco.quality_tables([gb, gb], "epsilon", hands=[hands[0]] * 2, obj=obj)
+    assert np.asarray(same.true).tobytes() == np.asarray(ref.true).tobytes()
+    with pytest.raises(InputError, match="only_valid"):
+        mco.quality_tables([gb, gj], "epsilon", hands=hands, obj=obj, only_valid="yes")

@@ -317,3 +317,45 @@ def test_uncertified_warning_points_at_the_callers_line(robots, monkeypatch):
         with pytest.warns(RuntimeWarning, match="could not be certified exact") as rec:
             call()
         assert len(rec) >= 1 and {w.filename for w in rec} == {__file__}  # (the validity tables warn too)
+
+
+def test_only_valid_tables_skip_invalid_combinations_and_keep_the_rest_bitwise(robots):
+    """only_valid: the combinations with a robot's own grasp not force closure are not searched (value 0, not force
+    closure, certified); every valid one equals the full table's value bitwise, and qhull."""
+    css, wss = robots
+    rng = np.random.default_rng(11)
+    cs3 = _grasps(rng, 9, 3, 0.7)  # 5 of the 9 force closure
+    w3 = mq.primitive_wrenches(cs3)
+    fc = [np.asarray(mq.force_closure(w)) for w in (wss[0], wss[1], w3)]
+    assert not fc[0].any() and 0 < fc[1].sum() < len(fc[1]) and 0 < fc[2].sum() < len(fc[2])
+    groups = [[wss[1], w3], [w3, w3], [wss[1], w3, wss[1]], [w3, w3, w3]]
+    full = [mq.tuple_table(g, chunk_size=CHUNK) for g in groups[:2]] + \
+        mq.tuple_tables(groups[2:], chunk_size=CHUNK)
+    part = mq.tuple_tables(groups[:2], chunk_size=CHUNK, only_valid=True) + \
+        mq.tuple_tables(groups[2:], chunk_size=CHUNK, only_valid=True)
+    for g, a, b in zip(groups, full, part):
+        valid = np.asarray(a.valid)
+        np.testing.assert_array_equal(np.asarray(b.valid), valid)
+        assert 0 < valid.sum() < valid.size
+        va, vb = np.asarray(a.value), np.asarray(b.value)
+        assert va[valid].tobytes() == vb[valid].tobytes()
+        assert not vb[~valid].any() and not np.asarray(b.force_closure)[~valid].any()
+        np.testing.assert_array_equal(np.asarray(b.force_closure)[valid], np.asarray(a.force_closure)[valid])
+        assert bool(np.all(b.certified))
+    sym = np.asarray(part[3].value)
+    np.testing.assert_array_equal(sym, np.transpose(sym, (1, 2, 0)))  # still mirrored exactly
+    # one valid pair against qhull directly
+    i, j = map(int, np.argwhere(np.asarray(part[0].valid))[0])
+    assert abs(float(np.asarray(part[0].value)[i, j]) - _qhull_eps(_combined([css[1], cs3], (i, j)))) <= 1e-9
+    # per-table flags in one stream: the first table whole, the second skipping
+    mixed = mq.tuple_tables(groups[:2], chunk_size=CHUNK, only_valid=[False, True])
+    assert np.asarray(mixed[0].value).tobytes() == np.asarray(full[0].value).tobytes()
+    assert np.asarray(mixed[1].value).tobytes() == np.asarray(part[1].value).tobytes()
+    # nothing valid (no grasp of the first set is force closure): nothing computed, a table of zeros
+    none = mq.tuple_table([wss[0], w3], chunk_size=CHUNK, only_valid=True)
+    assert none.shape == (6, 9) and not np.asarray(none.value).any() and not np.asarray(none.valid).any()
+    assert bool(np.all(none.certified))
+    with pytest.raises(InputError, match="only_valid"):
+        mq.tuple_tables(groups[:2], only_valid=[True])
+    with pytest.raises(InputError, match="only_valid"):
+        mq.tuple_table(groups[0], only_valid="yes")

@@ -373,6 +373,7 @@ def quality_tables(
     n_edges: int = 8,
     torque_scale="combined",
     extra_collisions=None,
+    only_valid: bool = False,
 ) -> CoordinationTables:
     """Coordination tables from the grasp pipeline's GraspSets (Ch. 4.3, 5.1).
 
@@ -399,6 +400,12 @@ def quality_tables(
         extra_collisions: optional ``{(i, j): (G_i, G_j) bool}`` (i < j) of further pairwise collisions of the
             real embodiments, ORed into the hand-hand ones (e.g. the arms' links,
             :func:`mrjax.coordination._reach.arms_collide`); the robots' own models do not see them.
+        only_valid: compute the true table only where every robot's own grasp is force closure
+            (``mrjax.quality.tuple_table``'s ``only_valid``): elsewhere ``true`` is 0, and ``valid`` is False
+            there anyway, so no approach's choice or score changes (CZ, DIB..SDE never take an invalid
+            combination from it). The own-embodiment tables stay whole (DA and DE average over all of their
+            completions); so does a true table that is also a robot's own table (every robot given the same
+            GraspSet).
 
     Returns:
         CoordinationTables with ``source="pipeline"``.
@@ -420,6 +427,8 @@ def quality_tables(
         hands = [load_hand(g.embodiment) for g in gs]
     if len(hands) != n:
         raise InputError(f"hands: expected {n} hand models, got {len(hands)}")
+    if not isinstance(only_valid, (bool, np.bool_)):
+        raise InputError(f"only_valid: expected a bool, got {only_valid!r}")
     # robots given the same GraspSet (identical hands with the same hypotheses) share one WrenchSet, so the
     # true table is computed as symmetric (sorted combinations, mirrored: (x, y) and (y, x) exactly equal)
     ws_of: dict = {}
@@ -440,9 +449,12 @@ def quality_tables(
     for m in range(2, n + 1):
         keys = [(i, m) for i in range(n) if not (m == n and all(w is ws[i] for w in ws))]
         groups = [[ws[i]] * m for i, _ in keys]
+        only = [False] * len(groups)
         if m == n:
             keys, groups = [("true", n)] + keys, [ws] + groups
-        tab.update(zip(keys, tuple_tables(groups, metric, torque_scale=torque_scale)))
+            # the true table may skip invalid combinations unless it is some robot's own table too
+            only = [bool(only_valid) and not any(all(w is ws[i] for w in ws) for i in range(n))] + only
+        tab.update(zip(keys, tuple_tables(groups, metric, torque_scale=torque_scale, only_valid=only)))
     true = tab["true", n]
     own, own_f = [], []
     for i in range(n):

@@ -242,6 +242,13 @@ def sorted_combinations(n_grasps: int, n_robots: int) -> np.ndarray:
     return flat.reshape(k, n_robots)
 
 
+def _fill(values: np.ndarray, kept: np.ndarray, fill) -> np.ndarray:
+    """``values`` of the kept combinations scattered into all ``len(kept)``, ``fill`` elsewhere."""
+    full = np.full((len(kept),) + values.shape[1:], fill, values.dtype)
+    full[kept] = values
+    return full
+
+
 def _unfold(values: np.ndarray, combos: np.ndarray, grid: tuple) -> np.ndarray:
     """Scatter per-combination ``values (K, ...)`` of :func:`sorted_combinations` into the full symmetric table."""
     full = np.empty(grid + values.shape[1:], values.dtype)
@@ -497,6 +504,7 @@ def tuple_table(
     shard: bool = True,
     slots=None,
     symmetric=None,
+    only_valid: bool = False,
 ) -> QualityTable:
     """Cooperative quality of every N-tuple of the robots' grasps (3.21)-(3.23).
 
@@ -539,6 +547,11 @@ def tuple_table(
             and mirrored — the table is exactly symmetric. Default ``None``:
             when every entry of ``wrench_sets`` is the same object. ``True``
             requires identical wrench sets (checked).
+        only_valid: compute only the valid combinations (N >= 2: every robot's own grasp force closure, Ch. 3.4);
+            the others are not searched and hold ``value`` 0, ``force_closure`` False and ``certified`` True
+            (their ``valid`` is False). The values of the valid combinations are those of the full table,
+            bitwise. Invalid combinations are no cooperative grasps (3.21), and CZ, DIB, DI, DA, DE never take
+            them from the true table; with random grasps a third force closure, 4 % of the triples are valid.
 
     Returns:
         ``QualityTable`` of shape ``(G_1, ..., G_N)``.
@@ -555,7 +568,7 @@ def tuple_table(
     for r, ws in enumerate(ws_list):
         _check_dtype(ws, ws_list[0], f"wrench_sets[{r}]", "wrench_sets[0]")
     return tuple_tables([ws_list], metric, torque_scale=torque_scale, signed=signed, chunk_size=chunk_size,
-                        buffers=buffers, shard=shard, slots=slots, symmetric=symmetric)[0]
+                        buffers=buffers, shard=shard, slots=slots, symmetric=symmetric, only_valid=only_valid)[0]
 
 
 def tuple_tables(
@@ -569,6 +582,7 @@ def tuple_tables(
     shard: bool = True,
     slots=None,
     symmetric=None,
+    only_valid=False,
 ) -> list[QualityTable]:
     """Several :func:`tuple_table` of one robot count N, computed as one stream of kernel calls (3.21)-(3.23).
 
@@ -593,6 +607,8 @@ def tuple_tables(
             :func:`tuple_table`, for every table.
         symmetric: as :func:`tuple_table`, per table (``True`` requires it of
             every table).
+        only_valid: as :func:`tuple_table`: a bool for every table, or one per
+            table.
 
     Returns:
         list of ``QualityTable``, one per entry of ``groups``.
@@ -628,25 +644,42 @@ def tuple_tables(
     if chunk_size < 1:
         raise InputError(f"chunk_size: expected a positive integer, got {chunk_size}")
     sym = [_symmetric(g, symmetric) for g in lists]
+    if isinstance(only_valid, (bool, np.bool_)):
+        only = [bool(only_valid)] * len(lists)
+    elif (isinstance(only_valid, Sequence) and len(only_valid) == len(lists)
+          and all(isinstance(v, (bool, np.bool_)) for v in only_valid)):
+        only = [bool(v) for v in only_valid]
+    else:
+        raise InputError(f"only_valid: expected a bool or one bool per table ({len(lists)}), got {only_valid!r}")
     kw = dict(metric=metric, torque_scale=torque_scale, signed=signed, chunk_size=chunk_size, buffers=buffers,
               shard=shard, slots=slots)
+    # validity (Ch. 3.4): each robot's own grasp is force closure, once per distinct wrench set; for N = 1 and the
+    # L1 epsilon the tables are the force-closure test itself (computed below)
+    fcs: dict = {}
+    single_l1 = n == 1 and _metric_spec(metric, lists[0][0].w.dtype)[:2] == ("epsilon", "L1")
+
+    def validity(sets):
+        todo = list({id(ws): ws for ws in sets if id(ws) not in fcs}.values())
+        if todo:
+            fc_tabs = tuple_tables([[ws] for ws in todo], "epsilon", torque_scale="own", chunk_size=chunk_size,
+                                   shard=shard)
+            fcs.update({id(ws): np.asarray(t.force_closure) for ws, t in zip(todo, fc_tabs)})
+
+    if n >= 2:
+        validity([ws for g in lists for ws in g])
+    keep = [[fcs[id(ws)] for ws in g] if o and n >= 2 else None for g, o in zip(lists, only)]
     # classes of tables with the same layout at every position: one merged stream each
     classes: dict = {}
     for k, g in enumerate(lists):
         classes.setdefault(tuple(_layout(ws) for ws in g), []).append(k)
     out: list = [None] * len(lists)
     for members in classes.values():
-        for k, res in zip(members, _merged_tables([lists[k] for k in members], [sym[k] for k in members], **kw)):
+        for k, res in zip(members, _merged_tables([lists[k] for k in members], [sym[k] for k in members],
+                                                  [keep[k] for k in members], **kw)):
             out[k] = res
-    # validity (Ch. 3.4): each robot's own grasp is force closure, once per distinct wrench set
-    fcs: dict = {}
-    single_l1 = n == 1 and _metric_spec(metric, lists[0][0].w.dtype)[:2] == ("epsilon", "L1")
-    if single_l1:  # the tables are the force-closure test itself
+    if single_l1:
         fcs = {id(g[0]): np.asarray(res["force_closure"]) for g, res in zip(lists, out)}
-    todo = list({id(ws): ws for g in lists for ws in g if id(ws) not in fcs}.values())
-    if todo:
-        fc_tabs = tuple_tables([[ws] for ws in todo], "epsilon", torque_scale="own", chunk_size=chunk_size, shard=shard)
-        fcs.update({id(ws): np.asarray(t.force_closure) for ws, t in zip(todo, fc_tabs)})
+    validity([ws for g in lists for ws in g])
     tables = []
     for g, res in zip(lists, out):
         valid = np.ones(res["value"].shape, dtype=bool)
@@ -681,9 +714,11 @@ def _stack(sets: Sequence[WrenchSet]) -> WrenchSet:
                      n_contacts=sets[0].n_contacts)
 
 
-def _merged_tables(lists, sym, *, metric, torque_scale, signed, chunk_size, buffers, shard, slots) -> list[dict]:
+def _merged_tables(lists, sym, keep, *, metric, torque_scale, signed, chunk_size, buffers, shard, slots) -> list[dict]:
     """The cells of tables of one layout (see :func:`tuple_tables`) in one stream: per table a dict of
-    full-grid ``value``, ``force_closure``, ``certified`` (NumPy) and the metric's ``label``."""
+    full-grid ``value``, ``force_closure``, ``certified`` (NumPy) and the metric's ``label``. ``keep[k]``: None,
+    or per robot a ``(G_r,)`` bool mask: only the combinations of kept grasps are computed (the others: value 0,
+    not force closure, certified)."""
     from mrjax.quality._epsilon import RETRY_BUFFERS, staged_passes
 
     n = len(lists[0])
@@ -695,8 +730,8 @@ def _merged_tables(lists, sym, *, metric, torque_scale, signed, chunk_size, buff
     else:
         retries64 = tuple(RETRY_BUFFERS)
     grids = [tuple(int(ws.w.shape[0]) for ws in g) for g in lists]
-    if len(lists) == 1 and not sym[0]:
-        ws_list, combos, local = lists[0], None, [None]  # the full grid, indexed in the kernel call
+    if len(lists) == 1 and not sym[0] and keep[0] is None:
+        ws_list, combos, local, sel = lists[0], None, [None], [None]  # the full grid, indexed in the kernel call
         n_cells = int(np.prod(grids[0]))
     else:
         # per position, the distinct sets of the tables stacked; every table's combinations offset into them
@@ -709,26 +744,36 @@ def _merged_tables(lists, sym, *, metric, torque_scale, signed, chunk_size, buff
         local = [sorted_combinations(grid[0], n) if s else
                  np.stack(np.meshgrid(*[np.arange(m, dtype=np.int32) for m in grid], indexing="ij"), -1).reshape(-1, n)
                  for grid, s in zip(grids, sym)]
-        combos = np.concatenate([c + np.array([offsets[p][id(g[p])] for p in range(n)], np.int32)
-                                 for c, g in zip(local, lists)]).astype(np.int32)
+        # with keep: only the combinations whose every grasp is kept (the others filled in below)
+        sel = [None if kp is None else np.all([np.asarray(kp[p], bool)[c[:, p]] for p in range(n)], axis=0)
+               for c, kp in zip(local, keep)]
+        combos = np.concatenate([(c if m is None else c[m]) + np.array([offsets[p][id(g[p])] for p in range(n)],
+                                                                        np.int32)
+                                 for c, g, m in zip(local, lists, sel)]).astype(np.int32).reshape(-1, n)
         n_cells = len(combos)
-    if not buffers:
-        staged = staged_passes(n_cells)
-        buffers, retries = staged[0], staged[1:]
-    n_contacts = sum(int(ws.n_contacts) for ws in ws_list)
-    kern = _kernel(kind, norm, n_contacts, buffers, signed, slots)
-    out = combination_apply(kern, ws_list, U, torque_scale=torque_scale, chunk_size=chunk_size, shard=shard,
-                            combos=combos)
-    out = {k: np.array(v) for k, v in out.items()}
-    out = _recompute_uncertified(out, ws_list, kind, norm, U, _lam_args(torque_scale, dtype), signed, retries, retries64,
-                                 chunk_size, slots, combos=combos)
+    if n_cells:
+        if not buffers:
+            staged = staged_passes(n_cells)
+            buffers, retries = staged[0], staged[1:]
+        n_contacts = sum(int(ws.n_contacts) for ws in ws_list)
+        kern = _kernel(kind, norm, n_contacts, buffers, signed, slots)
+        out = combination_apply(kern, ws_list, U, torque_scale=torque_scale, chunk_size=chunk_size, shard=shard,
+                                combos=combos)
+        out = {k: np.array(v) for k, v in out.items()}
+        out = _recompute_uncertified(out, ws_list, kind, norm, U, _lam_args(torque_scale, dtype), signed, retries,
+                                     retries64, chunk_size, slots, combos=combos)
+    else:  # nothing to compute (every combination dropped by keep)
+        out = {"value": np.zeros(0, dtype), "force_closure": np.zeros(0, bool), "certified": np.zeros(0, bool)}
     results, start = [], 0
-    for grid, s, c in zip(grids, sym, local):
+    for grid, s, c, m in zip(grids, sym, local, sel):
         if combos is None:
             part = out
         else:
-            part = {k: v[start : start + len(c)] for k, v in out.items()}
-            start += len(c)
+            count = len(c) if m is None else int(m.sum())
+            part = {k: v[start : start + count] for k, v in out.items()}
+            start += count
+            if m is not None:  # the dropped combinations: value 0, not force closure, certified
+                part = {k: _fill(v, m, k == "certified") for k, v in part.items()}
             part = {k: _unfold(v, c, grid) if s else v.reshape(grid + v.shape[1:]) for k, v in part.items()}
         if not part["certified"].all():
             warn_user(f"{int((~part['certified']).sum())} combinations could not be certified exact; "
