@@ -34,7 +34,7 @@ Rules:
   address while the current loop's commands are live (``stats["refused"]``: one controller at a time).
 - The bridge applies a COMMAND at once, clipped to ``qdot_max``; it stops the arm (its ``stop()``) on STOP, and
   when no COMMAND has come for ``command_timeout`` seconds (``stats["timeouts"]``): a dead or stalled loop must
-  not leave the arm moving at its last speed.
+  not leave the arm moving at its last speed. The next COMMAND moves it again.
 - The loop's :meth:`UdpArm.read` returns the newest STATE, stamped with the time it took it off the socket on the
   loop's clock, so :func:`~mrjax.hw.run_fixed_rate`'s watchdog trips when the stream stops.
 """
