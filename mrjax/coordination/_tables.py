@@ -446,14 +446,15 @@ def quality_tables(
     # m = N tables, the own m < N tables together; a robot that every robot shares the grasp set of has the
     # (symmetric) true table as its own m = N table
     tab: dict = {}
+    shared = all(w is ws[0] for w in ws)  # one grasp set for every robot: the true table is each one's own
     for m in range(2, n + 1):
-        keys = [(i, m) for i in range(n) if not (m == n and all(w is ws[i] for w in ws))]
+        keys = [(i, m) for i in range(n) if not (m == n and shared)]
         groups = [[ws[i]] * m for i, _ in keys]
         only = [False] * len(groups)
         if m == n:
             keys, groups = [("true", n)] + keys, [ws] + groups
-            # the true table may skip invalid combinations unless it is some robot's own table too
-            only = [bool(only_valid) and not any(all(w is ws[i] for w in ws) for i in range(n))] + only
+            # the true table may skip invalid combinations unless it is the robots' own table too
+            only = [bool(only_valid) and not shared] + only
         tab.update(zip(keys, tuple_tables(groups, metric, torque_scale=torque_scale, only_valid=only)))
     true = tab["true", n]
     own, own_f = [], []

@@ -51,6 +51,7 @@ import numpy as np
 
 from mrjax._errors import InputError
 from mrjax.hw._interface import ArmInterface, JointState
+from mrjax.hw._loop import MonotonicClock
 
 HEADER = struct.Struct("<4sBBHId")
 MAGIC, VERSION = b"MRJX", 1
@@ -109,12 +110,6 @@ def _unpack(data: bytes, n_expected: Optional[int]):
     return kind, n, seq, stamp, values, rest[8 * width * n:]
 
 
-def _monotonic():
-    from mrjax.hw._loop import MonotonicClock
-
-    return MonotonicClock()
-
-
 class UdpArm:
     """An :class:`~mrjax.hw.ArmInterface` whose arm is behind a UDP bridge (:class:`UdpArmServer`, or any program
     speaking the protocol of :mod:`mrjax.hw._udp`).
@@ -147,7 +142,7 @@ class UdpArm:
         local = _address(bind, "bind")
         if not (isinstance(timeout, (int, float)) and math.isfinite(timeout) and timeout > 0):
             raise InputError(f"timeout: expected a finite number of seconds > 0, got {timeout!r}")
-        self.clock = clock if clock is not None else _monotonic()
+        self.clock = clock if clock is not None else MonotonicClock()
         self.stats = {"states": 0, "malformed": 0, "stale": 0, "foreign": 0, "commands": 0, "stops": 0}
         self._seq, self._peer_seq = 0, None
         self._state: Optional[JointState] = None
@@ -298,7 +293,7 @@ class UdpArmServer:
             raise InputError(f"arm: expected 1..{_MAX_JOINTS} joints, got {self.n}")
         self.limits = [np.asarray(x, dtype=float).reshape(self.n) for x in (arm.q_min, arm.q_max, arm.qdot_max)]
         self.period, self.command_timeout = 1.0 / float(rate_hz), float(command_timeout)
-        self.clock = clock if clock is not None else _monotonic()
+        self.clock = clock if clock is not None else MonotonicClock()
         self.on_period = on_period
         self.client: Optional[tuple[str, int]] = None
         self.stats = {k: 0 for k in ("states_sent", "commands", "clipped", "stops", "timeouts", "refused",

@@ -653,8 +653,8 @@ def tuple_tables(
         raise InputError(f"only_valid: expected a bool or one bool per table ({len(lists)}), got {only_valid!r}")
     kw = dict(metric=metric, torque_scale=torque_scale, signed=signed, chunk_size=chunk_size, buffers=buffers,
               shard=shard, slots=slots)
-    # validity (Ch. 3.4): each robot's own grasp is force closure, once per distinct wrench set; for N = 1 and the
-    # L1 epsilon the tables are the force-closure test itself (computed below)
+    # validity (Ch. 3.4): each robot's own grasp is force closure, once per distinct wrench set; for N >= 2 before
+    # the tables (only_valid needs it), for N = 1 after them (below)
     fcs: dict = {}
     single_l1 = n == 1 and _metric_spec(metric, lists[0][0].w.dtype)[:2] == ("epsilon", "L1")
 
@@ -677,9 +677,10 @@ def tuple_tables(
         for k, res in zip(members, _merged_tables([lists[k] for k in members], [sym[k] for k in members],
                                                   [keep[k] for k in members], **kw)):
             out[k] = res
-    if single_l1:
-        fcs = {id(g[0]): np.asarray(res["force_closure"]) for g, res in zip(lists, out)}
-    validity([ws for g in lists for ws in g])
+    if n == 1:  # validity after the tables: for the L1 epsilon the tables are the force-closure test itself
+        if single_l1:
+            fcs.update({id(g[0]): np.asarray(res["force_closure"]) for g, res in zip(lists, out)})
+        validity([ws for g in lists for ws in g])
     tables = []
     for g, res in zip(lists, out):
         valid = np.ones(res["value"].shape, dtype=bool)
