@@ -87,7 +87,6 @@ def _pair_schedules(rng, G, chunk):
 
 def run(quick: bool) -> dict:
     import jax
-    import jax.numpy as jnp
 
     from mrjax import coordination as mco
     from mrjax import quality as mq

@@ -39,6 +39,20 @@ def atomic_write_json(path: str | os.PathLike, obj: Any) -> Path:
     return atomic_write_text(path, json.dumps(obj, indent=2, sort_keys=True, default=_json_default) + "\n")
 
 
+def atomic_save_figure(fig, path: str | os.PathLike, *, close: bool = True, **savefig_kwargs) -> Path:
+    """Render a Matplotlib ``fig`` as PNG (``savefig_kwargs``, e.g. ``dpi``) and write it to ``path`` atomically;
+    ``close``: close the figure afterwards (pyplot keeps open figures alive)."""
+    import io
+
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", **savefig_kwargs)
+    if close:
+        import matplotlib.pyplot as plt
+
+        plt.close(fig)
+    return atomic_write_bytes(path, buf.getvalue())
+
+
 def _json_default(o: Any) -> Any:
     import numpy as np
 

@@ -22,7 +22,7 @@ import numpy as np
 from mrjax._errors import InputError
 from mrjax.kinematics._so3 import log_so3
 from mrjax.control._activation import repulsive_velocity
-from mrjax.control._linalg import damped_pinv, sv_damping
+from mrjax.control._linalg import damped_pinv
 from mrjax._precision import full_precision
 
 __all__ = [

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import jax
 import jax.numpy as jnp
 import jax_dataclasses as jdc
 import numpy as np
@@ -67,14 +66,9 @@ def _ee_world(case: Case, q):
 
 
 def _save(fig, path: Path) -> Path:
-    import io
+    from mrjax._io import atomic_save_figure
 
-    from mrjax._io import atomic_write_bytes
-
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=110, bbox_inches="tight")
-    atomic_write_bytes(path, buf.getvalue())
-    return path
+    return atomic_save_figure(fig, path, dpi=110, bbox_inches="tight")
 
 
 def plot_planar(case: Case, runs: dict, out: Path) -> list[Path]:
@@ -97,7 +91,7 @@ def plot_planar(case: Case, runs: dict, out: Path) -> list[Path]:
             ax.plot(q[:, i], q[:, j], label=label)
         for k in (i, j):
             if bool(lim.active[k]):
-                lo, hi = float(lim.q_min[k]), float(lim.q_max[k])
+                lo = float(lim.q_min[k])
                 b = float(case.params.beta[k])
                 f = ax.axvline if k == i else ax.axhline
                 f(lo, color="r", ls="-", lw=1, label=f"q_L ({arm}{k % 3 + 1})")
@@ -107,7 +101,6 @@ def plot_planar(case: Case, runs: dict, out: Path) -> list[Path]:
         ax.set_title(f"Case {case.name}: manipulator {arm} joint space (cf. Fig. 8.3)")
         ax.legend(fontsize=7)
     paths.append(_save(fig, out / f"case_{case.name}_joint_space.png"))
-    plt.close(fig)
 
     fig, ax = plt.subplots(figsize=(6, 4))
     p_d = np.asarray(case.references.T_ba_ae[:, :3, 3]) + np.asarray(case.system.T_world_ba[:3, 3])[None, :]
@@ -122,7 +115,6 @@ def plot_planar(case: Case, runs: dict, out: Path) -> list[Path]:
     ax.set_title(f"Case {case.name}: Cartesian paths (cf. Fig. 8.4)")
     ax.legend(fontsize=7)
     paths.append(_save(fig, out / f"case_{case.name}_paths.png"))
-    plt.close(fig)
 
     fig, axs = plt.subplots(2, 1, figsize=(8, 5), sharex=True)
     for label, r in runs.items():
@@ -135,7 +127,6 @@ def plot_planar(case: Case, runs: dict, out: Path) -> list[Path]:
     axs[1].set_xlabel("t (s)")
     axs[0].set_title(f"Case {case.name}: commanded and repulsive joint velocities (cf. Fig. 8.5)")
     paths.append(_save(fig, out / f"case_{case.name}_velocities.png"))
-    plt.close(fig)
     return paths
 
 
@@ -160,7 +151,6 @@ def plot_dual(case: Case, runs: dict, out: Path) -> list[Path]:
     ax.set_title(f"Case {case.name}: Jaco end effector (cf. Fig. 8.7)")
     ax.legend(fontsize=7)
     paths.append(_save(fig, out / f"case_{case.name}_path.png"))
-    plt.close(fig)
 
     fig, axs = plt.subplots(2, 1, figsize=(8, 5), sharex=True)
     for label, r in runs.items():
@@ -173,7 +163,6 @@ def plot_dual(case: Case, runs: dict, out: Path) -> list[Path]:
     axs[0].set_title(f"Case {case.name}: cooperative performance (cf. Fig. 8.8)")
     axs[0].legend(fontsize=7)
     paths.append(_save(fig, out / f"case_{case.name}_errors.png"))
-    plt.close(fig)
 
     lim = case.system.limits
     act = np.flatnonzero(np.asarray(lim.active))
@@ -196,5 +185,4 @@ def plot_dual(case: Case, runs: dict, out: Path) -> list[Path]:
         axs[0, 0].set_title(f"Case {case.name}: limited joints (cf. Fig. 8.9)")
         axs[-1, 0].set_xlabel("t (s)")
         paths.append(_save(fig, out / f"case_{case.name}_joints.png"))
-        plt.close(fig)
     return paths

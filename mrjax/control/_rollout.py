@@ -6,7 +6,6 @@ Written for one problem; batch over initial states, references or parameters wit
 
 from __future__ import annotations
 
-import functools
 
 import jax
 import jax.numpy as jnp

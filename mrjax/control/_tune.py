@@ -8,7 +8,6 @@ finite everywhere, and it is tested against finite differences.
 
 from __future__ import annotations
 
-import functools
 import itertools
 import time
 

@@ -17,7 +17,6 @@ The paired sign test is scipy.stats.binomtest on the signs of the paired differe
 
 from __future__ import annotations
 
-import io
 import itertools
 from pathlib import Path
 from typing import Callable, Optional
@@ -25,7 +24,7 @@ from typing import Callable, Optional
 import numpy as np
 
 from mrjax._errors import InputError
-from mrjax._io import atomic_write_bytes, atomic_write_json, atomic_write_text
+from mrjax._io import atomic_save_figure, atomic_write_json, atomic_write_text
 from mrjax._provenance import provenance
 from mrjax.coordination._approaches import APPROACHES, plan_all
 from mrjax.coordination._observe import ObservationNoise
@@ -96,10 +95,7 @@ def quality_map(tables: CoordinationTables, path, *, title: str = "", marks: Opt
                        Patch(color=nfc_colour, label="not force closure")],
               loc="upper center", bbox_to_anchor=(0.5, -0.14), ncol=2, fontsize=7, frameon=False)
     fig.tight_layout()
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png")
-    plt.close(fig)
-    return atomic_write_bytes(path, buf.getvalue())
+    return atomic_save_figure(fig, path)
 
 
 def _default_tables_fn():
@@ -236,7 +232,7 @@ def experiment_2(*, out=None, tables_fn: Optional[Callable] = None, n_hypotheses
     res = {"experiment": 2, "tables": ["5.2", "5.3", "5.4"], "source": _sources(dec_rows), "ps": ps, "execution": execution,
            "increase": inc_rows, "average_increase_percent": float(np.mean(finite)) if finite else None,
            "cases": dec_rows, "average_percent": _averages(dec_rows, APPROACHES), "sign_tests": tests, "maps": maps}
-    lines = [f"# Experiment 2 — task-specific vs non-task-specific (Tables 5.2–5.4)\n",
+    lines = ["# Experiment 2 — task-specific vs non-task-specific (Tables 5.2–5.4)\n",
              f"Source: **{res['source']}** tables, two Barrett hands, PS = {ps}{_execution_note(execution)}.\n",
              "## Table 5.2 analogue: increase of the CZ task quality, TS over NTS planning\n",
              "| object | task | TS optimum | TS quality of the ε-optimal pair | increase % |", "|---|---|---|---|---|"]

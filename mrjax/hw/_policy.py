@@ -10,7 +10,6 @@ late tick follows the trajectory's clock rather than drifting.
 
 from __future__ import annotations
 
-import functools
 
 import jax
 import jax.numpy as jnp

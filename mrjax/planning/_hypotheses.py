@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import jax
 import jax_dataclasses as jdc
 from jaxtyping import Array, Float
 

@@ -31,7 +31,6 @@ import numpy as np
 
 from mrjax._errors import InputError
 from mrjax.models._primitives import Decomposition, Primitive, fit_primitives_cached, voxelize_solid
-from mrjax.planning._hypotheses import Hypotheses
 from mrjax.planning._path import (
     _unit,
     check_count,

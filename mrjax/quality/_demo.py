@@ -30,8 +30,6 @@ def demo_contacts():
 
 def run_demo(out_dir: str | Path = "mrjax_out", *, quiet: bool = False) -> dict:
     """Compute and print the demo's metrics; write ``quality_demo.json`` and ``.png``."""
-    import jax.numpy as jnp
-
     from mrjax import quality as mq
     from mrjax._io import atomic_write_json
 
@@ -90,7 +88,7 @@ def _figure(path: Path, c1, c2, w1, w2) -> None:
     import matplotlib.pyplot as plt
     from scipy.spatial import ConvexHull
 
-    from mrjax._io import atomic_write_bytes
+    from mrjax._io import atomic_save_figure
 
     fig = plt.figure(figsize=(11, 4.8))
     ax = fig.add_subplot(1, 2, 1, projection="3d")
@@ -119,9 +117,4 @@ def _figure(path: Path, c1, c2, w1, w2) -> None:
     ax2.set_title("wrench spaces projected on (f_y, tau_x/lambda)")
     ax2.legend(fontsize=8)
     fig.tight_layout()
-    import io
-
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=110)
-    plt.close(fig)
-    atomic_write_bytes(path, buf.getvalue())
+    atomic_save_figure(fig, path, dpi=110)

@@ -13,7 +13,6 @@ normals and friction through :func:`mrjax.quality.primitive_wrenches`.
 from __future__ import annotations
 
 import functools
-import math
 import warnings
 from typing import Optional
 

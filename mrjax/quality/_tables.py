@@ -258,40 +258,56 @@ def _unfold(values: np.ndarray, combos: np.ndarray, grid: tuple) -> np.ndarray:
 
 
 _CHUNK_CACHE: dict = {}
+_GATHER_CACHE: dict = {}
+
+
+def _gather_fn(n_robots: int):
+    """One jitted gather per robot count: ``(ws_tuple, idx (N, B), live (B,), lam) -> (w (B, W, 6), mask (B, W),
+    contact_index (W,))``, the chunk's combined wrench sets (:func:`_combine`); ``live`` False masks a problem out.
+
+    It is its own compiled function so that the search kernels never see the robots' grasp sets: their
+    compilations depend on the chunk ``(B, W, 6)`` only, not on the grasp-axis lengths (a stacked grasp set of
+    :func:`tuple_tables`, another table's grasp count). This gather compiles in a fraction of a second; a search
+    kernel costs seconds (CPU core) to tens of seconds (GPU)."""
+    fn = _GATHER_CACHE.get(n_robots)
+    if fn is None:
+
+        def gather(ws_tuple, idx, live, lam):
+            w, mask, cidx = jax.vmap(lambda col: _combine(ws_tuple, [col[r] for r in range(n_robots)], *lam),
+                                     in_axes=1)(idx)
+            return w, mask & live[:, None], cidx[0]
+
+        fn = _GATHER_CACHE[n_robots] = jax.jit(gather)
+    return fn
 
 
 def _chunk_fn(kernel, n_robots: int, mesh=None):
-    """One jitted chunk evaluator per (kernel, robot count, mesh).
+    """One chunk evaluator per (kernel, robot count, mesh): ``(ws_tuple, idx (N, B), live (B,), extra, lam) ->
+    kernel output``; combinations with ``live`` False are evaluated as empty wrench sets (padding).
 
-    A kernel with ``batched = True`` takes the whole chunk, ``w (B, W, 6)``,
-    ``mask (B, W)``, ``contact_index (W,)``; with several devices it runs on
-    each device's shard of the chunk (``shard_map``), otherwise the
+    Two compiled stages: :func:`_gather_fn` builds the chunk's wrench sets, then the kernel runs on them. A
+    kernel with ``batched = True`` takes the whole chunk, ``w (B, W, 6)``, ``mask (B, W)``, ``contact_index
+    (W,)``; with several devices it runs on each device's shard of the chunk (``shard_map``), otherwise the
     single-problem kernel is vmapped (and partitioned by the compiler).
-    The evaluator takes ``(ws_tuple, idx (N, B), live (B,), extra, lam)``;
-    combinations with ``live`` False are evaluated as empty wrench sets (padding).
     """
     batched = getattr(kernel, "batched", False)
     key = (kernel, n_robots, mesh if batched else None)
     fn = _CHUNK_CACHE.get(key)
     if fn is None:
-
-        def one(ws_tuple, idx_col, live, extra, lam):
-            w, mask, cidx = _combine(ws_tuple, [idx_col[r] for r in range(n_robots)], *lam)
-            return kernel(w, mask & live, cidx, extra)
-
-        def many(ws_tuple, idx, live, extra, lam):
-            w, mask, cidx = jax.vmap(lambda col: _combine(ws_tuple, [col[r] for r in range(n_robots)], *lam), in_axes=1)(idx)
-            return kernel(w, mask & live[:, None], cidx[0], extra)
-
+        gather = _gather_fn(n_robots)
         if not batched:
-            fn = jax.jit(lambda ws_tuple, idx, live, extra, lam: jax.vmap(
-                lambda col, lv: one(ws_tuple, col, lv, extra, lam), in_axes=(1, 0))(idx, live))
+            kern = jax.jit(jax.vmap(kernel, in_axes=(0, 0, None, None)))
         elif mesh is None:
-            fn = jax.jit(many)
+            kern = jax.jit(kernel)
         else:
             P = jax.sharding.PartitionSpec
-            fn = jax.jit(jax.shard_map(many, mesh=mesh, in_specs=(P(), P(None, "b"), P("b"), P(), P()), out_specs=P("b"),
-                                       check_vma=False))
+            kern = jax.jit(jax.shard_map(kernel, mesh=mesh, in_specs=(P("b"), P("b"), P(), P()), out_specs=P("b"),
+                                         check_vma=False))
+
+        def fn(ws_tuple, idx, live, extra, lam):
+            w, mask, cidx = gather(ws_tuple, idx, live, lam)
+            return kern(w, mask, cidx, extra)
+
         _CHUNK_CACHE[key] = fn
     return fn
 

@@ -68,7 +68,6 @@ import dataclasses
 import hashlib
 import os
 from functools import partial
-from typing import Callable
 
 import jax
 import jax.numpy as jnp
@@ -145,8 +144,6 @@ def make_scene(hand, obj, *, geometry: str = "auto") -> Scene:
         obj: an object with ``mesh`` and ``primitives`` and/or ``collision_meshes``.
         geometry: ``"auto"``, ``"primitives"`` or ``"convex"`` (see ``mrjax.sim._scene``).
     """
-    import mujoco
-
     geometry = choose_geometry(obj, geometry)
     xml = scene_xml(hand, obj, geometry=geometry)
     key = hashlib.sha1(xml.encode()).hexdigest()
