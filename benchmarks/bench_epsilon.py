@@ -90,38 +90,11 @@ def run(quick: bool, chunk_size: int | None = None) -> dict:
     half = -(-n_all // 16) * 8
     variants = [(chunk, 0)] + ([(half, 0), (half, 16384)] if on_gpu and not chunk_size and not quick else [])
     rows, notes = Rows(), []
-    ref_ws = None
-    results = {}
     size = f"{G}x{G} pairs x 48 wrenches"
-    mrows = {}  # each mrjax row is added as soon as it is measured (a run cut short keeps it); qhull ratios at the end
-    for dtype in ("float64", "float32"):  # the headline (float64) first
-        ctx = _x64() if dtype == "float64" else contextlib.nullcontext()
-        with ctx:
-            ws = _pairs(np.dtype(dtype), G, G)
-            n = ws.w.shape[0]
-            for ch, sl in variants:
-                info = mq.epsilon_info(ws, chunk_size=ch, slots=sl)  # warm-up: compiles every buffer size used
-                jax.block_until_ready(info.value)
-                # one timed pass on a CPU (the table takes minutes there), best of two on a GPU
-                t = timeit(lambda: jax.block_until_ready(mq.epsilon_info(ws, chunk_size=ch, slots=sl).value),
-                           repeat=3 if quick else (2 if on_gpu else 1), warmup=0)
-                results[dtype, ch, sl] = (t["best"], np.asarray(info.value, np.float64))
-                label = ("mrjax exact epsilon (chunked kernel)" + ("" if ch == chunk else f", chunk {ch}")
-                         + (f", work queue of {sl} lanes" if sl else ""))
-                mrows[dtype, ch, sl] = dict(what=label, size=size, dtype=dtype, figure=t["best"] / n * 1e6,
-                                            unit="us/set", total_s=t["best"])
-                rows.append(mrows[dtype, ch, sl])
-                if (ch, sl) != (chunk, 0):
-                    notes.append(f"{dtype} chunk {ch}, slots {sl}: max difference to the default "
-                                 f"{float(np.max(np.abs(results[dtype, ch, sl][1] - results[dtype, chunk, 0][1]))):.1e}.")
-            if dtype == "float64":
-                ref_ws = np.asarray(ws.w)
-                st = {k: np.asarray(getattr(info, k)) for k in ("n_iter", "n_vertices", "max_facets", "max_visible", "max_horizon")}
-                notes.append(
-                    "float64 search statistics over the table (median / max): "
-                    + ", ".join(f"{k} {np.median(v):.0f} / {v.max()}" for k, v in st.items())
-                    + f"; force closure {np.mean(np.asarray(info.force_closure)):.1%}."
-                )
+    # the qhull baseline first (a minute of CPU at most), so that each mrjax row carries its ratio as soon as it is
+    # measured: a run cut short on a scarce GPU keeps them
+    with _x64():
+        ref_ws = np.asarray(_pairs(np.dtype("float64"), G, G).w)
     n = ref_ws.shape[0]
     rng = np.random.default_rng(1)
     sub1 = rng.choice(n, size=min(n_sub1, n), replace=False)
@@ -136,17 +109,42 @@ def run(quick: bool, chunk_size: int | None = None) -> dict:
         parts = pool.map(_qhull_many, np.array_split(ref_ws[subp], 4 * cores))
         qp = (time.perf_counter() - t0) / len(subp)
     refp = np.concatenate([np.asarray(p) for p in parts])
-    diff64 = float(np.max(np.abs(results["float64", chunk, 0][1][sub1] - ref1)))
-    diffp = float(np.max(np.abs(results["float64", chunk, 0][1][subp] - refp)))
-    diff32 = float(np.max(np.abs(results["float32", chunk, 0][1][sub1] - ref1)))
     rows.append(dict(what="qhull epsilon, 1 core (subset, extrapolated)", size=size, dtype="float64",
                      figure=q1 * 1e6, unit="us/set", total_s=q1 * n))
     rows.append(dict(what=f"qhull epsilon, {cores} cores multiprocessing (subset, extrapolated)", size=size,
                      dtype="float64", figure=qp * 1e6, unit="us/set", total_s=qp * n))
-    for key, (tt, _) in results.items():
-        mrows[key].update(baseline=f"qhull {cores} cores {qp * n:.3g} s", ratio=(qp * n) / tt, ratio_1core=(q1 * n) / tt)
+    results = {}
+    # the default chunking of both dtypes (the headline, float64, first), then the other chunkings
+    for dtype, (ch, sl) in [(d, variants[0]) for d in ("float64", "float32")] + [
+            (d, v) for d in ("float64", "float32") for v in variants[1:]]:
+        ctx = _x64() if dtype == "float64" else contextlib.nullcontext()
+        with ctx:
+            ws = _pairs(np.dtype(dtype), G, G)
+            info = mq.epsilon_info(ws, chunk_size=ch, slots=sl)  # warm-up: compiles every buffer size used
+            jax.block_until_ready(info.value)
+            # one timed pass on a CPU (the table takes minutes there), best of two on a GPU
+            t = timeit(lambda: jax.block_until_ready(mq.epsilon_info(ws, chunk_size=ch, slots=sl).value),
+                       repeat=3 if quick else (2 if on_gpu else 1), warmup=0)
+            val = np.asarray(info.value, np.float64)
+            results[dtype, ch, sl] = val
+            label = ("mrjax exact epsilon (chunked kernel)" + ("" if ch == chunk else f", chunk {ch}")
+                     + (f", work queue of {sl} lanes" if sl else ""))
+            diff = float(np.max(np.abs(np.concatenate([val[sub1] - ref1, val[subp] - refp]))))
+            rows.append(dict(what=label, size=size, dtype=dtype, figure=t["best"] / n * 1e6, unit="us/set",
+                             total_s=t["best"], baseline=f"qhull {cores} cores {qp * n:.3g} s",
+                             ratio=(qp * n) / t["best"], ratio_1core=(q1 * n) / t["best"], max_diff_qhull=diff))
+            if (ch, sl) != (chunk, 0):
+                notes.append(f"{dtype} chunk {ch}, slots {sl}: max difference to the default "
+                             f"{float(np.max(np.abs(val - results[dtype, chunk, 0]))):.1e}.")
+            elif dtype == "float64":
+                st = {k: np.asarray(getattr(info, k)) for k in ("n_iter", "n_vertices", "max_facets", "max_visible", "max_horizon")}
+                notes.append(
+                    "float64 search statistics over the table (median / max): "
+                    + ", ".join(f"{k} {np.median(v):.0f} / {v.max()}" for k, v in st.items())
+                    + f"; force closure {np.mean(np.asarray(info.force_closure)):.1%}."
+                )
     notes.append(
-        f"max |mrjax - qhull| on the qhull subsets: float64 {max(diff64, diffp):.2e}, float32 {diff32:.2e}. "
+        "max_diff_qhull: max |mrjax - qhull| on the qhull subsets. "
         f"qhull timed on {len(sub1)} (1 core) and {len(subp)} (all cores) random sets of the same table and "
         f"extrapolated to {n}; mrjax timed on the whole table (best of repeats, after a warm-up that compiles), "
         f"chunk {chunk}, {'vmap' if on_gpu else 'sequential lax.map'} inside chunks."
