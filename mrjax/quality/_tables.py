@@ -107,9 +107,10 @@ def _lam_args(torque_scale, dtype):
 
 def grasp_bucket(n: int) -> int:
     """Grasp-axis length a robot's ``WrenchSet`` is padded to in the table kernels' calls: a power of two, at least 8.
-    The kernels are compiled per shape of their inputs; padding (never indexed) lets one compilation serve every
-    grasp count up to the bucket (without it, each new count recompiled every table kernel: about 30 s per new
-    pair of counts on one CPU core)."""
+    The chunk gather (:func:`_gather_fn`) is compiled per shape of its inputs; padding (never indexed) lets one
+    compilation serve every grasp count up to the bucket. The search kernels see only the gathered chunk, so they
+    do not depend on it (before the gather was split off, each new bucket recompiled every search kernel: about
+    12 s per new pair-table bucket on one CPU core, and before the padding each new grasp count did, about 30 s)."""
     return max(8, 1 << (int(n) - 1).bit_length())
 
 
