@@ -94,7 +94,8 @@ def run(quick: bool, chunk_size: int | None = None) -> dict:
     # the qhull baseline first (a minute of CPU at most), so that each mrjax row carries its ratio as soon as it is
     # measured: a run cut short on a scarce GPU keeps them
     with _x64():
-        ref_ws = np.asarray(_pairs(np.dtype("float64"), G, G).w)
+        built = {"float64": _pairs(np.dtype("float64"), G, G)}  # reused by the float64 timing rows
+        ref_ws = np.asarray(built["float64"].w)
     n = ref_ws.shape[0]
     rng = np.random.default_rng(1)
     sub1 = rng.choice(n, size=min(n_sub1, n), replace=False)
@@ -119,7 +120,9 @@ def run(quick: bool, chunk_size: int | None = None) -> dict:
             (d, v) for d in ("float64", "float32") for v in variants[1:]]:
         ctx = _x64() if dtype == "float64" else contextlib.nullcontext()
         with ctx:
-            ws = _pairs(np.dtype(dtype), G, G)
+            if dtype not in built:
+                built[dtype] = _pairs(np.dtype(dtype), G, G)
+            ws = built[dtype]
             info = mq.epsilon_info(ws, chunk_size=ch, slots=sl)  # warm-up: compiles every buffer size used
             jax.block_until_ready(info.value)
             # one timed pass on a CPU (the table takes minutes there), best of two on a GPU
