@@ -16,9 +16,10 @@ from scipy.spatial import ConvexHull, QhullError
 def np_tangent_basis(n):
     """Frisvad's basis in numpy (same convention as the library; a fact, not code under test)."""
     nx, ny, nz = n
-    if 1.0 + nz < np.sqrt(np.finfo(float).eps):
+    rho2 = nx * nx + ny * ny
+    if nz < 0 and rho2 < np.sqrt(np.finfo(float).tiny):
         return np.array([0.0, -1.0, 0.0]), np.array([-1.0, 0.0, 0.0])
-    a = 1.0 / (1.0 + nz)
+    a = (1.0 - nz) / rho2 if nz < 0 else 1.0 / (1.0 + nz)  # 1 / (1 + nz) without its cancellation near -z
     b = -nx * ny * a
     return np.array([1.0 - nx * nx * a, b, -nx]), np.array([b, 1.0 - ny * ny * a, -ny])
 

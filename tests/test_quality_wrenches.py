@@ -68,6 +68,36 @@ def test_tangent_basis_orthonormal_right_handed_smooth():
     assert np.all(np.isfinite(np.asarray(jac)))
 
 
+def test_tangent_basis_float32_agrees_with_float64_near_minus_z():
+    """Near n = -z the basis is evaluated without the cancellation in 1 + n_z: float32 and float64 give the same
+    friction-pyramid edges (it used to switch to the fixed fallback within 1.5 degrees of -z in float32 only)."""
+    rng = np.random.default_rng(7)
+    ang = np.concatenate([10.0 ** rng.uniform(-9, -1, 300), [2.0e-4, 1.0e-3, 0.026]])  # polar distance from -z
+    phi = rng.uniform(0, 2 * np.pi, ang.size)
+    n = np.stack([np.sin(ang) * np.cos(phi), np.sin(ang) * np.sin(phi), -np.cos(ang)], -1)
+    o64, t64 = (np.asarray(a) for a in mq.tangent_basis(jnp.asarray(n)))
+    o32, t32 = (np.asarray(a, np.float64) for a in mq.tangent_basis(jnp.asarray(n, jnp.float32)))
+    np.testing.assert_allclose(o32, o64, atol=2e-6)
+    np.testing.assert_allclose(t32, t64, atol=2e-6)
+    for o, t in ((o64, t64), (o32, t32)):  # orthonormal and right handed in both precisions
+        tol = 1e-12 if o is o64 else 2e-6
+        np.testing.assert_allclose(np.einsum("ij,ij->i", o, n), 0, atol=tol)
+        np.testing.assert_allclose(np.linalg.norm(o, axis=1), 1, atol=tol)
+        np.testing.assert_allclose(np.cross(o, t), n, atol=tol)
+    # so the wrench sets, and their epsilon, agree across precisions for a grasp with such a contact
+    P = np.array([[0.05, 0.0, 0.1], [-0.05, 0.04, -0.1], [0.0, -0.06, 0.0]])
+    N = np.array([[0.0, 1.2e-4, -1.0], [0.0, 0.0, 1.0], [0.0, 1.0, 0.0]])
+    N /= np.linalg.norm(N, axis=1, keepdims=True)
+    eps = []
+    for dt in (jnp.float64, jnp.float32):
+        ws = mq.primitive_wrenches(mq.ContactSet.create(jnp.asarray(P, dt), jnp.asarray(N, dt), jnp.asarray(0.8, dt)))
+        eps.append(float(mq.epsilon(ws)))
+        if dt is jnp.float64:
+            w64 = np.asarray(ws.w)
+    np.testing.assert_allclose(np.asarray(ws.w, np.float64), w64, atol=1e-6)
+    assert abs(eps[0] - eps[1]) < 1e-5
+
+
 def test_mask_propagation_and_contact_index():
     P = np.array([[[1.0, 0, 0], [0, 1, 0], [9, 9, 9]]])
     N = np.array([[[-1.0, 0, 0], [0, -1, 0], [0, 0, 1]]])

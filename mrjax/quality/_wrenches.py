@@ -31,6 +31,15 @@ def tangent_basis(normals):
     exists on the whole sphere), where a safe ``where`` returns
     ``o = (0, -1, 0)``, ``t = (-1, 0, 0)`` with finite gradients.
 
+    On the lower hemisphere ``a`` is evaluated as ``(1 - n_z) / (n_x^2 + n_y^2)``,
+    equal for a unit ``n`` but free of the cancellation in ``1 + n_z``: near
+    ``-z`` that sum loses its digits in float32 (``n_z`` rounds to ``-1``
+    within 2.4e-4 rad of the pole), and the basis -- so the friction-pyramid
+    edges, and epsilon by up to 1 % -- differed between float32 and float64
+    (the fallback used to cover ``1 + n_z < sqrt(eps)``, 1.5 degrees in
+    float32). Now the two agree to rounding everywhere but within 3e-10 rad
+    (float32) of the pole, where the fallback above takes over.
+
     Args:
         normals: ``(..., 3)`` unit normals.
 
@@ -38,9 +47,11 @@ def tangent_basis(normals):
         ``(o, t)``, each ``(..., 3)``.
     """
     nx, ny, nz = normals[..., 0], normals[..., 1], normals[..., 2]
-    den = 1.0 + nz
-    sing = den < jnp.finfo(normals.dtype).eps ** 0.5
-    a = 1.0 / jnp.where(sing, 1.0, den)
+    rho2 = nx * nx + ny * ny
+    south = nz < 0
+    den = jnp.where(south, rho2, 1.0 + nz)
+    sing = south & (rho2 < jnp.finfo(normals.dtype).tiny ** 0.5)
+    a = jnp.where(south, 1.0 - nz, 1.0) / jnp.where(sing, 1.0, den)
     b = -nx * ny * a
     o = jnp.stack([1.0 - nx * nx * a, b, -nx], axis=-1)
     t = jnp.stack([b, 1.0 - ny * ny * a, -ny], axis=-1)
