@@ -1,6 +1,5 @@
 """Gradients of rollout costs w.r.t. the gains vs finite differences; the tuning loop improves the cost."""
 
-import jax
 import jax.numpy as jnp
 import jax_dataclasses as jdc
 import numpy as np

@@ -10,7 +10,6 @@ from scipy.optimize import linprog
 from scipy.stats import binomtest
 
 from mrjax import InputError
-from mrjax import coordination as mco
 from mrjax.coordination import _synthetic as syn
 from mrjax.coordination._experiments import quality_map, run_experiment, sign_test
 

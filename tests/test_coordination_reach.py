@@ -33,7 +33,6 @@ def _rigid(rng, scale=0.3):
 
 def _mj_site_pose(arm_name, q):
     """Independent reference: MuJoCo C kinematics of the arm's MJCF, the 'ee' site in the base (world) frame."""
-    from mrjax.kinematics._arm import ARM_NAMES  # noqa: F401  (the data folder below is the package's)
     from pathlib import Path
 
     m = mujoco.MjModel.from_xml_path(str(Path(mk.__file__).resolve().parents[2] / "data" / "arms" / f"{arm_name}.xml"))

@@ -146,7 +146,7 @@ def test_inner_checksums_and_member_table(saved):
 
 
 def test_wrong_object_or_embodiment(saved):
-    path, obj = saved[0], saved[1]
+    path = saved[0]
     with pytest.raises(FormatError, match="belong"):
         load_grasps(path, obj=load_object("cylinder"))
     with pytest.raises(FormatError, match="embodiment"):

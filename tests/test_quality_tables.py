@@ -24,6 +24,11 @@ def _grasps(rng, G, C, mu, spread=0.35):
     return mq.ContactSet.create(p, n, mu)
 
 
+#: qhull's facet offsets carry ~1e-16 of rounding noise: a reference epsilon below this is the origin on the
+#: boundary, not force closure (as in test_quality_epsilon; here pair (4, 0) of the signed test is one, 2.6e-17)
+FC_REF_TOL = 1e-12
+
+
 def _qhull_eps(w):
     try:
         h = ConvexHull(w)
@@ -135,7 +140,7 @@ def test_task_table_matches_highs(robots):
     for i, j in ((0, 0), (1, 3), (4, 2), (5, 4)):
         w = _combined(css[:2], (i, j))
         ref = _q_ref(w, U)
-        fc = _qhull_eps(w) > 0
+        fc = _qhull_eps(w) > FC_REF_TOL
         assert bool(tab.force_closure[i, j]) == fc
         if fc:
             assert abs(float(tab.value[i, j]) - ref) <= 1e-7
@@ -167,7 +172,7 @@ def test_signed_task_table_matches_highs(robots, shard):
     for i in range(6):
         for j in range(5):
             w = _combined(css[:2], (i, j))
-            fc = _qhull_eps(w) > 0
+            fc = _qhull_eps(w) > FC_REF_TOL
             assert bool(tab.force_closure[i, j]) == fc, (i, j)
             ref = _q_ref(w, U) if fc else -_dplus_ref(w, U)
             n_out += not fc
