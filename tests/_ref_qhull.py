@@ -13,6 +13,11 @@ import numpy as np
 from scipy.spatial import ConvexHull, QhullError
 
 
+#: qhull's facet offsets carry ~1e-16 of rounding noise: a reference epsilon at or below this is the origin on
+#: the hull boundary, counted as not force closure
+FC_REF_TOL = 1e-12
+
+
 def np_tangent_basis(n):
     """Frisvad's basis in numpy (same convention as the library; a fact, not code under test)."""
     nx, ny, nz = n

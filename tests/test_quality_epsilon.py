@@ -19,9 +19,7 @@ import jax.numpy as jnp
 from mrjax import quality as mq
 from mrjax._errors import InputError, NotCertifiedError
 from mrjax.quality import _epsilon as eps_mod
-from _ref_qhull import minkowski_points, np_wrenches, qhull_epsilon, random_grasp
-
-FC_REF_TOL = 1e-12
+from _ref_qhull import FC_REF_TOL, minkowski_points, np_wrenches, qhull_epsilon, random_grasp
 
 
 def _gen(rng, n, cmax=12, robots=(2, 4)):

@@ -11,6 +11,7 @@ import jax
 
 from mrjax import quality as mq
 from mrjax._errors import InputError
+from _ref_qhull import FC_REF_TOL
 
 MU = (0.4, 1.0, 0.7)
 CHUNK = 32  # one chunk size everywhere: one compilation per kernel
@@ -22,11 +23,6 @@ def _grasps(rng, G, C, mu, spread=0.35):
     p = 0.1 * p / np.linalg.norm(p, axis=-1, keepdims=True)
     n = -p / 0.1 + spread * rng.normal(size=p.shape)
     return mq.ContactSet.create(p, n, mu)
-
-
-#: qhull's facet offsets carry ~1e-16 of rounding noise: a reference epsilon below this is the origin on the
-#: boundary, not force closure (as in test_quality_epsilon; here pair (4, 0) of the signed test is one, 2.6e-17)
-FC_REF_TOL = 1e-12
 
 
 def _qhull_eps(w):
@@ -172,7 +168,7 @@ def test_signed_task_table_matches_highs(robots, shard):
     for i in range(6):
         for j in range(5):
             w = _combined(css[:2], (i, j))
-            fc = _qhull_eps(w) > FC_REF_TOL
+            fc = _qhull_eps(w) > FC_REF_TOL  # pair (4, 0) has the origin on its boundary (qhull: 2.6e-17)
             assert bool(tab.force_closure[i, j]) == fc, (i, j)
             ref = _q_ref(w, U) if fc else -_dplus_ref(w, U)
             n_out += not fc

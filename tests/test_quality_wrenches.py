@@ -88,14 +88,10 @@ def test_tangent_basis_float32_agrees_with_float64_near_minus_z():
     P = np.array([[0.05, 0.0, 0.1], [-0.05, 0.04, -0.1], [0.0, -0.06, 0.0]])
     N = np.array([[0.0, 1.2e-4, -1.0], [0.0, 0.0, 1.0], [0.0, 1.0, 0.0]])
     N /= np.linalg.norm(N, axis=1, keepdims=True)
-    eps = []
-    for dt in (jnp.float64, jnp.float32):
-        ws = mq.primitive_wrenches(mq.ContactSet.create(jnp.asarray(P, dt), jnp.asarray(N, dt), jnp.asarray(0.8, dt)))
-        eps.append(float(mq.epsilon(ws)))
-        if dt is jnp.float64:
-            w64 = np.asarray(ws.w)
-    np.testing.assert_allclose(np.asarray(ws.w, np.float64), w64, atol=1e-6)
-    assert abs(eps[0] - eps[1]) < 1e-5
+    ws64, ws32 = (mq.primitive_wrenches(mq.ContactSet.create(jnp.asarray(P, dt), jnp.asarray(N, dt), jnp.asarray(0.8, dt)))
+                  for dt in (jnp.float64, jnp.float32))
+    np.testing.assert_allclose(np.asarray(ws32.w, np.float64), np.asarray(ws64.w), atol=1e-6)
+    assert abs(float(mq.epsilon(ws64)) - float(mq.epsilon(ws32))) < 1e-5
 
 
 def test_mask_propagation_and_contact_index():
