@@ -23,7 +23,7 @@ EDGE_NORMS = ("normal", "unit")
 
 
 def tangent_basis(normals):
-    """A smooth orthonormal tangent basis ``(o, t)`` with ``o x t = n`` (Frisvad's construction).
+    """A smooth orthonormal tangent pair ``(o, t)`` of the friction cone (3.2), ``o x t = n`` (Frisvad's construction).
 
     ``o = (1 - n_x^2 a, -n_x n_y a, -n_x)``, ``t = (-n_x n_y a, 1 - n_y^2 a, -n_y)``
     with ``a = 1 / (1 + n_z)``: a rational, branch-free function of ``n``,
