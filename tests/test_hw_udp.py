@@ -3,7 +3,10 @@ the bridge's safety rules, and the fixed-rate loop driving an arm behind a bridg
 
 from __future__ import annotations
 
+import hashlib
+import hmac
 import json
+import os
 import socket
 import struct
 import subprocess
@@ -264,6 +267,157 @@ def test_udp_arm_drops_stale_foreign_and_bad_states():
     fake.close()
 
 
+KEY = bytes(range(32))
+
+
+def tag(key, data, context=b""):
+    """The documented tag: the first 16 bytes of HMAC-SHA256 over context + datagram."""
+    return hmac.new(key, context + data, hashlib.sha256).digest()[:16]
+
+
+def served(key):
+    """A RecArm behind a UdpArmServer(key=key) in a thread: (server, arm, stop)."""
+    arm = RecArm()
+    server = hw.UdpArmServer(arm, rate_hz=500.0, command_timeout=0.05, key=key)
+    th = threading.Thread(target=server.serve, daemon=True)
+    th.start()
+
+    def stop():
+        server.shutdown()
+        th.join(5)
+        server.close()
+
+    return server, arm, stop
+
+
+def test_keyed_session_and_mismatched_keys():
+    server, arm, stop = served(KEY)
+    try:
+        with hw.UdpArm(server.address, key=KEY) as ua:
+            assert ua.name == "rec" and ua.q_max.tobytes() == arm.q_max.tobytes()
+            assert ua.read().q.tobytes() == arm.q.tobytes()
+            ua.command_velocity([0.125, 0.0, -0.25])
+            assert _wait(lambda: len(arm.commands) == 1)
+            assert arm.commands[0].tolist() == [0.125, 0.0, -0.25]
+            assert _wait(lambda: ua.read() is not None and ua.stats["states"] > 3)
+            assert ua.stats["unauthenticated"] == 0 and server.stats["sessions"] == 1
+        assert _wait(lambda: arm.stops >= 1)
+        n_cmd = len(arm.commands)
+        with pytest.raises(TimeoutError, match="same key"):  # another key
+            hw.UdpArm(server.address, key=bytes(32), timeout=0.3)
+        with pytest.raises(TimeoutError, match="same key"):  # no key
+            hw.UdpArm(server.address, timeout=0.3)
+        assert server.stats["unauthenticated"] >= 2 and len(arm.commands) == n_cmd
+    finally:
+        stop()
+    server, arm, stop = served(None)
+    try:
+        with pytest.raises(TimeoutError, match="same key"):  # a key the bridge does not have
+            hw.UdpArm(server.address, key=KEY, timeout=0.3)
+        assert server.stats["malformed"] >= 1 and server.client is None
+    finally:
+        stop()
+
+
+def test_keyed_wire_format_as_documented():
+    """A loop played by a raw socket, built from the docstring: HELLO with a nonce, INFO's tag over N_loop, the
+    session key, tagged COMMAND/STATE; a tag under the wrong key, a replayed HELLO and a stale one are dropped."""
+    server, arm, stop = served(KEY)
+    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    s.settimeout(1.0)
+
+    def recv_kind(kind):
+        while True:
+            d = s.recv(65507)
+            if d[5] == kind:
+                return d
+
+    try:
+        n_loop = b"\x07" * 16
+        hello = struct.pack(HDR, b"MRJX", 2, HELLO, 0, 5, 0.0) + n_loop
+        s.sendto(hello + tag(KEY, hello), server.address)
+        info = recv_kind(INFO)
+        body = info[:-16]
+        assert info[-16:] == tag(KEY, body, n_loop) and info[-16:] != tag(KEY, body)
+        magic, version, kind, n, _, _ = struct.unpack_from(HDR, body)
+        assert (magic, version, kind, n) == (b"MRJX", 2, INFO, 3)
+        n_bridge, name = body[20 + 72:20 + 72 + 16], body[20 + 72 + 16:]
+        assert name == b"rec" and len(n_bridge) == 16
+        k = hmac.new(KEY, b"MRJX session" + n_loop + n_bridge, hashlib.sha256).digest()
+        state = recv_kind(STATE)
+        assert state[-16:] == tag(k, state[:-16]) and len(state) == 20 + 48 + 16
+        cmd = dgram(COMMAND, 3, 6, [0.1, 0.0, 0.0], version=2)
+        s.sendto(cmd + tag(KEY, cmd), server.address)  # tagged with the long-term key, not the session's
+        s.sendto(dgram(COMMAND, 3, 7, [0.1, 0.0, 0.0]), server.address)  # version 1: unauthenticated
+        cmd = dgram(COMMAND, 3, 8, [0.3, 0.0, 0.0], version=2)
+        s.sendto(cmd + tag(k, cmd), server.address)
+        assert _wait(lambda: len(arm.commands) == 1)
+        assert arm.commands[0].tolist() == [0.3, 0.0, 0.0] and server.stats["unauthenticated"] == 2
+        s.sendto(hello + tag(KEY, hello), server.address)  # the same session's HELLO, older than 8: stale
+        assert _wait(lambda: server.stats["stale"] == 1)
+        hello9 = struct.pack(HDR, b"MRJX", 2, HELLO, 0, 9, 0.0) + n_loop
+        s.sendto(hello9 + tag(KEY, hello9), server.address)  # newer: answered in the same session
+        assert recv_kind(INFO)[20 + 72:20 + 72 + 16] == n_bridge and server.stats["sessions"] == 1
+        s.sendto(cmd + tag(k, cmd), server.address)  # seq 8 again: stale even though its tag verifies
+        stop_ = struct.pack(HDR, b"MRJX", 2, STOP, 0, 10, 0.0)
+        s.sendto(stop_ + tag(k, stop_), server.address)
+        assert _wait(lambda: arm.stops == 1) and server.stats["stale"] == 2 and len(arm.commands) == 1
+    finally:
+        s.close()
+        stop()
+
+
+@pytest.mark.parametrize("key", [None, KEY], ids=["no key", "key"])
+def test_a_recorded_session_replayed_moves_the_arm_only_without_a_key(key):
+    """A relay between loop and bridge records the loop's datagrams; after that loop and another one have come and
+    gone, it replays them all (HELLO first) from the relay's address: without a key the bridge applies the
+    recorded commands again; with one the replayed HELLO starts a new session and no command is applied."""
+    server, arm, stop = served(key)
+    relay = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    relay.bind(("127.0.0.1", 0))
+    relay.settimeout(0.05)
+    recorded, box, halt = [], {}, threading.Event()
+
+    def forward():
+        while not halt.is_set():
+            try:
+                data, src = relay.recvfrom(65507)
+            except (socket.timeout, ConnectionRefusedError):
+                continue
+            if src == server.address:
+                relay.sendto(data, box["loop"])
+            else:
+                box["loop"] = src
+                recorded.append(data)
+                relay.sendto(data, server.address)
+
+    th = threading.Thread(target=forward, daemon=True)
+    th.start()
+    try:
+        with hw.UdpArm(relay.getsockname(), key=key) as ua:
+            for v in (0.1, 0.2, 0.3):
+                ua.command_velocity([v, 0.0, 0.0])
+            assert _wait(lambda: len(arm.commands) == 3)
+        assert _wait(lambda: arm.stops >= 1)
+        halt.set()
+        th.join(5)
+        with hw.UdpArm(server.address, key=key) as other:  # another loop's session in between
+            assert other.read() is not None
+        n_cmd = len(arm.commands)
+        assert sum(d[5] == COMMAND for d in recorded) == 3
+        for d in recorded:
+            relay.sendto(d, server.address)
+        if key is None:
+            assert _wait(lambda: len(arm.commands) == n_cmd + 3)
+        else:
+            assert _wait(lambda: server.stats["unauthenticated"] >= 3)
+            time.sleep(0.05)
+            assert len(arm.commands) == n_cmd and server.stats["sessions"] == 3
+    finally:
+        relay.close()
+        stop()
+
+
 def test_bad_input_and_no_bridge_are_named():
     with pytest.raises(InputError, match="address"):
         hw.UdpArm("localhost")
@@ -285,19 +439,27 @@ def test_bad_input_and_no_bridge_are_named():
         hw.UdpArmServer(RecArm(), rate_hz=0.0)
     with pytest.raises(InputError, match="command_timeout"):
         hw.UdpArmServer(RecArm(), command_timeout=float("nan"))
+    for bad in ("a shared secret!", b"short", 12345):
+        with pytest.raises(InputError, match="key"):
+            hw.UdpArmServer(RecArm(), key=bad)
+        with pytest.raises(InputError, match="key"):
+            hw.UdpArm(("127.0.0.1", 9), key=bad)
 
 
 def test_control_loop_drives_the_simulated_pair_behind_a_bridge_process(tmp_path):
     """``mrjax control bridge`` serves the MuJoCo Jaco + LWR4+ pair in real time in one process; ``mrjax control
     loop --udp`` runs Case A against it from another: every command arrives, and the relative position error stays
-    within the dissertation's hardware bound, as in process."""
-    br = subprocess.Popen([sys.executable, "-m", "mrjax.cli", "control", "bridge", "--duration", "240"],
+    within the dissertation's hardware bound, as in process. Both hold a shared secret (``--key-file``)."""
+    key = tmp_path / "key"
+    key.write_bytes(os.urandom(32))
+    br = subprocess.Popen([sys.executable, "-m", "mrjax.cli", "control", "bridge", "--duration", "240",
+                           "--key-file", str(key)],
                           stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
         first = json.loads(br.stdout.readline())
-        assert first["n_dof"] == 13
+        assert first["n_dof"] == 13 and first["authenticated"]
         cmd = [sys.executable, "-m", "mrjax.cli", "control", "loop", "--udp", first["listening"], "--ticks", "100",
-               "--stale-periods", "50", "--out", str(tmp_path)]  # the watchdog patient on a loaded CI machine
+               "--stale-periods", "50", "--key-file", str(key), "--out", str(tmp_path)]  # the watchdog patient on a loaded CI machine
         out = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
         assert out.returncode == 0, out.stderr[-2000:]
         res = json.loads((tmp_path / "loop_A.json").read_text())
@@ -309,4 +471,5 @@ def test_control_loop_drives_the_simulated_pair_behind_a_bridge_process(tmp_path
         tail, err = br.communicate(timeout=60)
     stats = json.loads(tail.strip().splitlines()[-1])["stats"]
     assert stats["commands"] == 101 and stats["timeouts"] == 0 and stats["stops"] >= 1, (stats, err[-500:])
-    assert stats["malformed"] == 0 and stats["stale"] == 0
+    assert stats["malformed"] == 0 and stats["stale"] == 0 and stats["unauthenticated"] == 0
+    assert stats["sessions"] == 1

@@ -46,6 +46,9 @@ def register(subparsers) -> None:
     lp.add_argument("--udp", default=None, metavar="HOST:PORT",
                     help="drive the arms behind a UDP bridge (mrjax.hw.UdpArm; e.g. `mrjax control bridge`) in real "
                          "time instead of the in-process simulated pair")
+    lp.add_argument("--key-file", default=None, metavar="PATH",
+                    help="--udp: authenticate with the bridge's shared secret, this file's bytes as they are "
+                         "(at least 16; e.g. `head -c 32 /dev/urandom > key`; see mrjax.hw._udp)")
     lp.add_argument("--out", default="control_out")
     lp.set_defaults(func=_loop)
     br = sub.add_parser("bridge", help="serve the simulated Jaco + LWR4+ pair of a case over UDP in real time "
@@ -55,6 +58,8 @@ def register(subparsers) -> None:
     br.add_argument("--rate", type=float, default=500.0, help="joint-state rate [Hz]")
     br.add_argument("--command-timeout", type=float, default=0.05, help="[s] the arms stop without commands")
     br.add_argument("--duration", type=float, default=None, help="[s] serve this long (default: until SIGINT/SIGTERM)")
+    br.add_argument("--key-file", default=None, metavar="PATH",
+                    help="accept only loops holding this shared secret: the file's bytes as they are (at least 16)")
     br.set_defaults(func=_bridge)
     p.set_defaults(func=lambda a: p.print_help() or 2)
 
@@ -86,7 +91,7 @@ def _loop(args: argparse.Namespace) -> int:
         clock = pair.clock
     else:
         clock = hw.MonotonicClock()
-        robot = hw.UdpArm(args.udp, clock=clock)
+        robot = hw.UdpArm(args.udp, clock=clock, key=_read_key(args.key_file))
         if robot.n_dof != 13:
             robot.close()
             raise InputError(f"--udp: expected the Jaco + LWR4+ pair (13 joints) behind {args.udp}, got "
@@ -131,6 +136,18 @@ def _loop(args: argparse.Namespace) -> int:
     return 0 if rep.fault is None else 1
 
 
+def _read_key(path):
+    """The shared secret in file ``path`` (its bytes as they are), or None without one."""
+    from mrjax._errors import InputError
+
+    if path is None:
+        return None
+    try:
+        return Path(path).read_bytes()
+    except OSError as e:
+        raise InputError(f"--key-file: cannot read {path!r} ({e.strerror})") from None
+
+
 def _sim_pair(case):
     """The simulated Jaco + LWR4+ pair of a Ch. 8.4 case (its bases and start), and the pair as one robot."""
     import numpy as np
@@ -151,13 +168,14 @@ def _bridge(args: argparse.Namespace) -> int:
     from mrjax import control as mc
     from mrjax import hw
 
+    key = _read_key(args.key_file)
     pair, robot = _sim_pair(mc.dual_arm_case(args.case))
     server = hw.UdpArmServer(robot, args.listen, rate_hz=args.rate, command_timeout=args.command_timeout,
-                             on_period=pair.clock.sleep_until)  # the physics follows the wall clock
+                             on_period=pair.clock.sleep_until, key=key)  # the physics follows the wall clock
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: server.shutdown())
     print(json.dumps({"listening": f"{server.address[0]}:{server.address[1]}", "arm": robot.name,
-                      "n_dof": robot.n_dof}), flush=True)
+                      "n_dof": robot.n_dof, "authenticated": key is not None}), flush=True)
     try:
         stats = server.serve(duration=args.duration)
     finally:

@@ -37,11 +37,33 @@ Rules:
   not leave the arm moving at its last speed. The next COMMAND moves it again.
 - The loop's :meth:`UdpArm.read` returns the newest STATE, stamped with the time it took it off the socket on the
   loop's clock, so :func:`~mrjax.hw.run_fixed_rate`'s watchdog trips when the stream stops.
+
+Authentication (both sides given the same ``key``, a shared secret of at least 16 bytes; off by default). The rules
+above only keep out datagrams that are malformed, from another address or out of order; anyone on the network can
+still send a well-formed COMMAND from the loop's address, or replay a recorded session. With a key:
+
+- Every datagram has version 2 and ends in a 16-byte tag, the first 16 bytes of HMAC-SHA256 over ``context +
+  datagram`` (the datagram up to the tag). A receiver drops one whose tag does not verify, and any version-1
+  datagram (``stats["unauthenticated"]``); an unkeyed receiver drops version 2 as malformed.
+- HELLO carries a fresh 16-byte random nonce ``N_loop`` (its payload; ``n`` is 0), tagged with ``key``.
+- The bridge answers a HELLO with a new ``N_loop``, or from another address, by starting a session: a fresh random
+  ``N_bridge``, the session key ``K = HMAC-SHA256(key, b"MRJX session" + N_loop + N_bridge)`` (32 bytes), the count
+  of the loop's messages started afresh, and the arm stopped if commands were live. A HELLO with the current
+  ``N_loop`` from the current client (the loop sends HELLO until INFO comes back) is answered in the same session
+  and must be newer than the last message, like any other.
+- INFO's tail is ``N_bridge``, then the name; its tag uses ``key`` with context ``N_loop``, so a recorded INFO does
+  not verify for a later HELLO. STATE, COMMAND and STOP are tagged with ``K`` (empty context).
+- A recorded session replayed later, its HELLO included, starts a new session whose ``K`` the recorded commands do
+  not carry: none is applied. What this does not give: secrecy (the payload is plain), or protection against
+  someone dropping datagrams (the command timeout and the loop's watchdog stop the arm and the loop).
 """
 
 from __future__ import annotations
 
+import hashlib
+import hmac
 import math
+import os
 import select
 import socket
 import struct
@@ -54,10 +76,42 @@ from mrjax.hw._interface import ArmInterface, JointState
 from mrjax.hw._loop import MonotonicClock
 
 HEADER = struct.Struct("<4sBBHId")
-MAGIC, VERSION = b"MRJX", 1
+MAGIC, VERSION, VERSION_AUTH = b"MRJX", 1, 2
 HELLO, INFO, STATE, COMMAND, STOP = 1, 2, 3, 4, 5
+TAG_SIZE, NONCE_SIZE = 16, 16
 _MAX_DATAGRAM = 65507
-_MAX_JOINTS = (_MAX_DATAGRAM - HEADER.size) // 24
+_MAX_JOINTS = (_MAX_DATAGRAM - HEADER.size - NONCE_SIZE - TAG_SIZE) // 24
+
+
+def _check_key(key) -> Optional[bytes]:
+    if key is None:
+        return None
+    if isinstance(key, str):
+        raise InputError("key: expected bytes (a shared secret, e.g. os.urandom(32)), got a str; encode it")
+    if not isinstance(key, (bytes, bytearray)) or len(key) < 16:
+        raise InputError(f"key: expected a shared secret of at least 16 bytes, got "
+                         f"{type(key).__name__}{'' if not isinstance(key, (bytes, bytearray)) else f' of {len(key)}'}")
+    return bytes(key)
+
+
+def _tag(key: bytes, data: bytes, context: bytes = b"") -> bytes:
+    return hmac.new(key, context + data, hashlib.sha256).digest()[:TAG_SIZE]
+
+
+def _open(data: bytes, key: Optional[bytes], context: bytes = b"") -> Optional[bytes]:
+    """The datagram without its tag if the tag verifies under ``key`` (and ``context``), else None."""
+    if key is None or len(data) < HEADER.size + TAG_SIZE:
+        return None
+    body = data[:-TAG_SIZE]
+    return body if hmac.compare_digest(data[-TAG_SIZE:], _tag(key, body, context)) else None
+
+
+def _session_key(key: bytes, nonce_loop: bytes, nonce_bridge: bytes) -> bytes:
+    return hmac.new(key, b"MRJX session" + nonce_loop + nonce_bridge, hashlib.sha256).digest()
+
+
+def _kind(data: bytes) -> Optional[int]:
+    return data[5] if len(data) > 5 else None
 
 
 def _address(address, name: str) -> tuple[str, int]:
@@ -83,22 +137,28 @@ def _newer(seq: int, last: Optional[int]) -> bool:
     return last is None or 0 < (seq - last) % 2**32 < 2**31
 
 
-def _pack(kind: int, n: int, seq: int, stamp: float, values=None, tail: bytes = b"") -> bytes:
+def _pack(kind: int, n: int, seq: int, stamp: float, values=None, tail: bytes = b"", key: Optional[bytes] = None,
+          context: bytes = b"") -> bytes:
+    """A datagram; with ``key``, version 2 and its tag (over ``context`` + the datagram) appended."""
     body = b"" if values is None else np.ascontiguousarray(values, dtype="<f8").tobytes()
-    return HEADER.pack(MAGIC, VERSION, kind, n, seq % 2**32, float(stamp)) + body + tail
+    version = VERSION if key is None else VERSION_AUTH
+    data = HEADER.pack(MAGIC, version, kind, n, seq % 2**32, float(stamp)) + body + tail
+    return data if key is None else data + _tag(key, data, context)
 
 
-def _unpack(data: bytes, n_expected: Optional[int]):
-    """``(kind, n, seq, stamp, values, tail)`` of a well-formed datagram, else None. ``n_expected``: the peer's
-    joint count (None: any, for INFO)."""
+def _unpack(data: bytes, n_expected: Optional[int], version: int = VERSION):
+    """``(kind, n, seq, stamp, values, tail)`` of a well-formed datagram (its tag already removed), else None.
+    ``n_expected``: the peer's joint count (None: any, for INFO); ``version``: 2 where a key is set (HELLO then
+    carries the loop's nonce as its tail)."""
     if len(data) < HEADER.size:
         return None
-    magic, version, kind, n, seq, stamp = HEADER.unpack_from(data)
-    if magic != MAGIC or version != VERSION or not math.isfinite(stamp):
+    magic, ver, kind, n, seq, stamp = HEADER.unpack_from(data)
+    if magic != MAGIC or ver != version or not math.isfinite(stamp):
         return None
     rest = data[HEADER.size:]
     if kind in (HELLO, STOP):
-        return (kind, n, seq, stamp, None, b"") if n == 0 and not rest else None
+        size = NONCE_SIZE if (kind == HELLO and version == VERSION_AUTH) else 0
+        return (kind, n, seq, stamp, None, rest) if n == 0 and len(rest) == size else None
     width = {STATE: 2, COMMAND: 1, INFO: 3}.get(kind)
     if width is None or n < 1 or (n_expected is not None and n != n_expected) or len(rest) < 8 * width * n:
         return None
@@ -124,26 +184,32 @@ class UdpArm:
         clock: the loop's clock (an object with ``now()``; default :class:`~mrjax.hw.MonotonicClock`): the states'
             stamps are on it, as :func:`~mrjax.hw.run_fixed_rate`'s watchdog needs.
         bind: the local address (default: any interface, a free port).
+        key: the bridge's shared secret (bytes, at least 16): every datagram authenticated and bound to this
+            connection (see *Authentication* in :mod:`mrjax.hw._udp`); None (default): unauthenticated.
 
     Attributes:
         name, n_dof, q_min, q_max, qdot_max: the bridge's arm, as INFO gave them.
         peer_stamp: the newest state's stamp on the bridge's clock (on one host, with both clocks
             ``time.perf_counter``, i.e. CLOCK_MONOTONIC on Linux, ``read().stamp - peer_stamp`` is its age).
-        stats: counts of ``states`` taken, ``malformed``, ``stale`` and ``foreign`` datagrams dropped,
-            ``commands`` and ``stops`` sent.
+        stats: counts of ``states`` taken, ``malformed``, ``stale``, ``foreign`` and (with a key)
+            ``unauthenticated`` datagrams dropped, ``commands`` and ``stops`` sent.
 
     Raises:
-        InputError: a bad ``address``, ``bind`` or ``timeout``.
+        InputError: a bad ``address``, ``bind``, ``timeout`` or ``key``.
         TimeoutError: no INFO, or no first joint state, from the bridge within ``timeout``.
     """
 
-    def __init__(self, address, *, timeout: float = 2.0, clock=None, bind=("0.0.0.0", 0)):
+    def __init__(self, address, *, timeout: float = 2.0, clock=None, bind=("0.0.0.0", 0), key: Optional[bytes] = None):
         self.peer = _address(address, "address")
         local = _address(bind, "bind")
         if not (isinstance(timeout, (int, float)) and math.isfinite(timeout) and timeout > 0):
             raise InputError(f"timeout: expected a finite number of seconds > 0, got {timeout!r}")
+        self._key = _check_key(key)
+        self._nonce = os.urandom(NONCE_SIZE) if self._key is not None else b""
+        self._session: Optional[bytes] = None
         self.clock = clock if clock is not None else MonotonicClock()
-        self.stats = {"states": 0, "malformed": 0, "stale": 0, "foreign": 0, "commands": 0, "stops": 0}
+        self.stats = {"states": 0, "malformed": 0, "stale": 0, "foreign": 0, "unauthenticated": 0, "commands": 0,
+                      "stops": 0}
         self._seq, self._peer_seq = 0, None
         self._state: Optional[JointState] = None
         self.peer_stamp = math.nan
@@ -159,8 +225,14 @@ class UdpArm:
 
     def _send(self, kind: int, n: int, values=None) -> None:
         self._seq += 1
+        if self._key is None:
+            data = _pack(kind, n, self._seq, self.clock.now(), values)
+        elif kind == HELLO:
+            data = _pack(kind, n, self._seq, self.clock.now(), values, self._nonce, key=self._key)
+        else:
+            data = _pack(kind, n, self._seq, self.clock.now(), values, key=self._session)
         try:
-            self._sock.sendto(_pack(kind, n, self._seq, self.clock.now(), values), self.peer)
+            self._sock.sendto(data, self.peer)
         except OSError:  # the bridge unreachable for now (an ICMP error of an earlier datagram): UDP is lossy by
             pass  # design; the bridge's command timeout and the loop's watchdog decide
 
@@ -170,8 +242,9 @@ class UdpArm:
         while self.n_dof is None:
             left = t_end - self.clock.now()
             if left <= 0:
-                raise TimeoutError(f"UdpArm: no INFO from the bridge at {where} within {timeout} s (is it running, and "
-                                   "not serving another controller? see mrjax.hw.UdpArmServer)")
+                raise TimeoutError(f"UdpArm: no INFO from the bridge at {where} within {timeout} s (is it running, "
+                                   "not serving another controller, and given the same key, or none if this has "
+                                   "none? see mrjax.hw.UdpArmServer)")
             self._send(HELLO, 0)
             if select.select([self._sock], [], [], min(0.05, left))[0]:
                 self._drain(info=True)
@@ -194,12 +267,25 @@ class UdpArm:
             if src != self.peer:
                 self.stats["foreign"] += 1
                 continue
-            msg = _unpack(data, None if self.n_dof is None else self.n_dof)
+            if self._key is not None:
+                data = (_open(data, self._key, self._nonce) if _kind(data) == INFO
+                        else _open(data, self._session))
+                if data is None:
+                    self.stats["unauthenticated"] += 1
+                    continue
+            msg = _unpack(data, None if self.n_dof is None else self.n_dof,
+                          VERSION if self._key is None else VERSION_AUTH)
             if msg is None:
                 self.stats["malformed"] += 1
                 continue
             kind, n, seq, stamp, values, tail = msg
             if kind == INFO and info and self.n_dof is None:
+                nonce_bridge = b""
+                if self._key is not None:
+                    nonce_bridge, tail = tail[:NONCE_SIZE], tail[NONCE_SIZE:]
+                    if len(nonce_bridge) != NONCE_SIZE:
+                        self.stats["malformed"] += 1
+                        continue
                 try:
                     name = tail.decode("utf-8")
                 except UnicodeDecodeError:
@@ -211,6 +297,8 @@ class UdpArm:
                     continue
                 self.name, self.n_dof, self.q_min, self.q_max, self.qdot_max = name, int(n), lo, hi, vmax
                 self._peer_seq = seq
+                if self._key is not None:
+                    self._session = _session_key(self._key, self._nonce, nonce_bridge)
             elif kind == STATE and self.n_dof is not None:
                 if not _newer(seq, self._peer_seq):
                     self.stats["stale"] += 1
@@ -273,16 +361,20 @@ class UdpArmServer:
         clock: an object with ``now()`` in real seconds (default :class:`~mrjax.hw.MonotonicClock`).
         on_period: called each period with the seconds since :meth:`serve` began, before the state is read
             (e.g. ``pair.clock.sleep_until`` to advance a :class:`~mrjax.hw.SimArmPair` in real time).
+        key: a shared secret (bytes, at least 16) that every loop must hold: datagrams authenticated, each
+            connection its own session (see *Authentication* in :mod:`mrjax.hw._udp`); None (default):
+            unauthenticated, for a trusted network only.
 
     Attributes:
         address: the bound ``(ip, port)``.
         client: the loop being served, or None.
         stats: ``states_sent``, ``commands`` applied, ``clipped`` commands, ``stops``, ``timeouts``, ``refused``
-            HELLOs, and dropped ``malformed``, ``stale`` and ``foreign`` datagrams.
+            HELLOs, ``sessions`` started (with a key), and dropped ``malformed``, ``stale``, ``foreign`` and
+            ``unauthenticated`` datagrams.
     """
 
     def __init__(self, arm, address=("127.0.0.1", 0), *, rate_hz: float = 500.0, command_timeout: float = 0.05,
-                 clock=None, on_period: Optional[Callable[[float], None]] = None):
+                 clock=None, on_period: Optional[Callable[[float], None]] = None, key: Optional[bytes] = None):
         if not isinstance(arm, ArmInterface):
             raise InputError(f"arm: expected an ArmInterface backend, got {type(arm).__name__}")
         for name, v in (("rate_hz", rate_hz), ("command_timeout", command_timeout)):
@@ -296,8 +388,11 @@ class UdpArmServer:
         self.clock = clock if clock is not None else MonotonicClock()
         self.on_period = on_period
         self.client: Optional[tuple[str, int]] = None
+        self._key = _check_key(key)
+        self._session: Optional[bytes] = None
+        self._nonce_loop, self._nonce_bridge = b"", b""
         self.stats = {k: 0 for k in ("states_sent", "commands", "clipped", "stops", "timeouts", "refused",
-                                     "malformed", "stale", "foreign")}
+                                     "sessions", "malformed", "stale", "foreign", "unauthenticated")}
         self._seq, self._client_seq, self._last_command, self._halt = 0, None, None, False
         self._sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         try:
@@ -308,12 +403,20 @@ class UdpArmServer:
         self._sock.setblocking(False)
         self.address = self._sock.getsockname()
         self._info = np.concatenate(self.limits)
-        self._name = str(getattr(arm, "name", "arm")).encode("utf-8")[:_MAX_DATAGRAM - HEADER.size - 24 * self.n]
+        self._name = str(getattr(arm, "name", "arm")).encode("utf-8")[
+            :_MAX_DATAGRAM - HEADER.size - 24 * self.n - (0 if self._key is None else NONCE_SIZE + TAG_SIZE)]
 
     def _send(self, kind: int, values, tail: bytes = b"") -> None:
         self._seq += 1
+        if self._key is None:
+            data = _pack(kind, self.n, self._seq, self.clock.now(), values, tail)
+        elif kind == INFO:
+            data = _pack(kind, self.n, self._seq, self.clock.now(), values, self._nonce_bridge + tail, key=self._key,
+                         context=self._nonce_loop)
+        else:
+            data = _pack(kind, self.n, self._seq, self.clock.now(), values, tail, key=self._session)
         try:
-            self._sock.sendto(_pack(kind, self.n, self._seq, self.clock.now(), values, tail), self.client)
+            self._sock.sendto(data, self.client)
         except OSError:  # the loop's host unreachable for now: UDP is lossy by design, the loop's watchdog decides
             pass
 
@@ -330,15 +433,32 @@ class UdpArmServer:
                 return
             except ConnectionRefusedError:
                 continue
-            msg = _unpack(data, self.n)
+            if self._key is not None:
+                data = _open(data, self._key if _kind(data) == HELLO else self._session)
+                if data is None:
+                    self.stats["unauthenticated"] += 1
+                    continue
+            msg = _unpack(data, self.n, VERSION if self._key is None else VERSION_AUTH)
             if msg is None:
                 self.stats["malformed" if src == self.client or self.client is None else "foreign"] += 1
                 continue
-            kind, _, seq, _, values, _ = msg
+            kind, _, seq, _, values, nonce = msg
             if kind == HELLO:
                 if src != self.client and self._last_command is not None:
                     self.stats["refused"] += 1
                     continue
+                if self._key is not None and src == self.client and nonce == self._nonce_loop:
+                    # the current session's HELLO again (the loop sends it until INFO comes back): same session,
+                    # and, like any message of it, newer than the last (a replayed one cannot roll the count back)
+                    if not _newer(seq, self._client_seq):
+                        self.stats["stale"] += 1
+                        continue
+                elif self._key is not None:
+                    if self._last_command is not None:  # a new session ends the old one's commands
+                        self._stop_arm("stops")
+                    self._nonce_loop, self._nonce_bridge = nonce, os.urandom(NONCE_SIZE)
+                    self._session = _session_key(self._key, self._nonce_loop, self._nonce_bridge)
+                    self.stats["sessions"] += 1
                 self.client, self._client_seq = src, seq
                 self._send(INFO, self._info, self._name)
                 continue
