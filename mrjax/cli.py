@@ -42,7 +42,13 @@ def main(argv: list[str] | None = None) -> int:
     from mrjax._cache import cache_from_env
 
     cache_from_env(disabled=args.no_compile_cache)
-    return int(args.func(args) or 0)
+    from mrjax._errors import InputError
+
+    try:
+        return int(args.func(args) or 0)
+    except InputError as e:  # a bad argument or input file: its message names it; no traceback
+        print(f"mrjax {args.command}: error: {e}", file=sys.stderr)
+        return 2
 
 
 if __name__ == "__main__":

@@ -446,6 +446,19 @@ def test_bad_input_and_no_bridge_are_named():
             hw.UdpArm(("127.0.0.1", 9), key=bad)
 
 
+def test_command_line_names_a_bad_key_file(tmp_path, capsys):
+    from mrjax.cli import main
+
+    missing = tmp_path / "no_such_key"
+    assert main(["control", "loop", "--udp", "127.0.0.1:9", "--key-file", str(missing), "--out", str(tmp_path)]) == 2
+    err = capsys.readouterr().err
+    assert "mrjax control: error: --key-file" in err and "no_such_key" in err
+    short = tmp_path / "short_key"
+    short.write_bytes(b"12345")
+    assert main(["control", "bridge", "--key-file", str(short), "--duration", "1"]) == 2
+    assert "key: expected a shared secret of at least 16 bytes" in capsys.readouterr().err
+
+
 def test_control_loop_drives_the_simulated_pair_behind_a_bridge_process(tmp_path):
     """``mrjax control bridge`` serves the MuJoCo Jaco + LWR4+ pair in real time in one process; ``mrjax control
     loop --udp`` runs Case A against it from another: every command arrives, and the relative position error stays
