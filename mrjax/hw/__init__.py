@@ -13,7 +13,9 @@
   thread pool for the controller's small products).
 - :class:`UdpArm`, :class:`UdpArmServer` — the loop in one process, the arm behind a UDP
   bridge in another (a small documented protocol: command timeout, one controller at a
-  time, stale and malformed datagrams dropped; :mod:`mrjax.hw._udp`).
+  time, stale and malformed datagrams dropped; with a shared ``key``, HMAC-SHA256-tagged
+  datagrams and a session per connection, so forged and replayed ones are dropped;
+  :mod:`mrjax.hw._udp`).
 - :class:`SimArmPair` — a MuJoCo arm pair with low-level velocity servos of
   different quality (the Jaco's was fixed and slow) and a simulated clock.
 
