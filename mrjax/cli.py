@@ -21,6 +21,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--no-compile-cache", action="store_true",
                         help="do not keep compiled kernels on disk (default: JAX's persistent compilation cache in "
                              "$MRJAX_COMPILE_CACHE or ~/.cache/mrjax/xla; MRJAX_COMPILE_CACHE=0 also disables it)")
+    parser.add_argument("--version", action="store_true",
+                        help="print the versions that shape results (mrjax, jax, mujoco, ...) and the JAX backend, "
+                             "as every results file records them, then exit")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     for mod_name in _REGISTRARS:
         try:
@@ -36,6 +39,13 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
+    if args.version:
+        import json
+
+        from mrjax._provenance import provenance
+
+        print(json.dumps(provenance(), indent=2))
+        return 0
     if not getattr(args, "func", None):
         parser.print_help()
         return 2

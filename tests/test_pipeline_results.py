@@ -1,4 +1,5 @@
-"""The stored pipeline results (docs/pipeline_results/) and the pip constraints that reproduce them agree.
+"""The stored pipeline results (docs/pipeline_results/) and the pip constraints that reproduce them agree; ``mrjax
+--version`` prints the versions a results file records.
 
 docs/reproduction.md quotes these files; requirements/pipeline-results.txt names the versions to install to
 rerun them. A file regenerated under other versions, or a constraints line left behind, fails here.
@@ -42,3 +43,15 @@ def test_stored_result_made_with_pinned_versions(path):
     assert not wrong, f"{path.parent.name}: (stored, pinned) versions differ: {wrong}"
     assert prov["backend"] == "cpu"
     assert "/tmp/" not in path.read_text(), f"{path.parent.name}: a temporary path is stored"
+
+
+def test_cli_version_prints_the_running_versions(capsys):
+    import jax
+    import mujoco
+
+    from mrjax.cli import main
+
+    assert main(["--version"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["versions"]["mujoco"] == mujoco.__version__ and out["versions"]["jax"] == jax.__version__
+    assert out["backend"] == jax.default_backend()
