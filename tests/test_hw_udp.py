@@ -453,6 +453,8 @@ def test_command_line_names_a_bad_key_file(tmp_path, capsys):
     assert main(["control", "loop", "--udp", "127.0.0.1:9", "--key-file", str(missing), "--out", str(tmp_path)]) == 2
     err = capsys.readouterr().err
     assert "mrjax control: error: --key-file" in err and "no_such_key" in err
+    assert main(["control", "loop", "--key-file", str(missing), "--out", str(tmp_path)]) == 2  # no --udp
+    assert "give --udp" in capsys.readouterr().err
     short = tmp_path / "short_key"
     short.write_bytes(b"12345")
     assert main(["control", "bridge", "--key-file", str(short), "--duration", "1"]) == 2

@@ -82,6 +82,8 @@ def _loop(args: argparse.Namespace) -> int:
 
     if args.ticks < 1:
         raise InputError(f"--ticks: expected a positive number of ticks, got {args.ticks}")
+    if args.key_file is not None and args.udp is None:
+        raise InputError("--key-file: authenticates a UDP bridge; give --udp HOST:PORT too")
     if not (args.rate > 0 and np.isfinite(args.rate)):
         raise InputError(f"--rate: expected a positive rate in Hz, got {args.rate}")
     case = mc.dual_arm_case(args.case, dt=1.0 / args.rate)
