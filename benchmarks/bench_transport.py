@@ -112,17 +112,18 @@ def run(quick: bool) -> dict:
     zero = np.zeros(local.n_dof)
     base = _paced(n, rate, lambda i: (local.read(), local.command_velocity(zero)))
     base_cmd = _paced(n, rate, lambda i: local.command_velocity(zero))
+    key = bytes(range(32))
     io, lat, age, lost, stats = _session(n, rate, None)
-    io_k, lat_k, _, lost_k, stats_k = _session(n, rate, bytes(range(32)))
+    io_k, lat_k, _, lost_k, stats_k = _session(n, rate, key)
     # a second round of each, in the other order (a 2-core host's process wake-ups drift between sessions)
-    io_k2, lat_k2, _, lost_k2, _ = _session(n, rate, bytes(range(32)))
+    io_k2, lat_k2, _, lost_k2, _ = _session(n, rate, key)
     io2, lat2, _, lost2, _ = _session(n, rate, None)
     io_a, lat_a, io_ka, lat_ka = (np.concatenate(x) for x in ((io, io2), (lat, lat2), (io_k, io_k2), (lat_k, lat_k2)))
     lost_a, lost_ka = lost + lost2, lost_k + lost_k2
     # what the tags cost in CPU time: one COMMAND packed with its tag, one STATE verified and unpacked
     from mrjax.hw import _udp
 
-    key, v13, v26 = bytes(range(32)), np.zeros(13), np.zeros(26)
+    v13, v26 = np.zeros(13), np.zeros(26)
     st_plain = _udp._pack(_udp.STATE, 13, 7, 0.0, v26)
     st_keyed = _udp._pack(_udp.STATE, 13, 7, 0.0, v26, key=key)
     reps = 2000 if quick else 20000

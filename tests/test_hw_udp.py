@@ -69,17 +69,27 @@ class RecArm:
             self.stop_times.append(time.perf_counter())
 
 
-@pytest.fixture
-def bridge():
-    """A RecArm served by a UdpArmServer in a thread; yields (server, arm)."""
+def served(key=None):
+    """A RecArm behind a UdpArmServer(key=key) in a thread: (server, arm, stop)."""
     arm = RecArm()
-    server = hw.UdpArmServer(arm, rate_hz=500.0, command_timeout=0.05)
+    server = hw.UdpArmServer(arm, rate_hz=500.0, command_timeout=0.05, key=key)
     th = threading.Thread(target=server.serve, daemon=True)
     th.start()
+
+    def stop():
+        server.shutdown()
+        th.join(5)
+        server.close()
+
+    return server, arm, stop
+
+
+@pytest.fixture
+def bridge():
+    """A RecArm served by an unkeyed UdpArmServer in a thread; yields (server, arm)."""
+    server, arm, stop = served()
     yield server, arm
-    server.shutdown()
-    th.join(5)
-    server.close()
+    stop()
 
 
 def _wait(cond, timeout=2.0):
@@ -273,21 +283,6 @@ KEY = bytes(range(32))
 def tag(key, data, context=b""):
     """The documented tag: the first 16 bytes of HMAC-SHA256 over context + datagram."""
     return hmac.new(key, context + data, hashlib.sha256).digest()[:16]
-
-
-def served(key):
-    """A RecArm behind a UdpArmServer(key=key) in a thread: (server, arm, stop)."""
-    arm = RecArm()
-    server = hw.UdpArmServer(arm, rate_hz=500.0, command_timeout=0.05, key=key)
-    th = threading.Thread(target=server.serve, daemon=True)
-    th.start()
-
-    def stop():
-        server.shutdown()
-        th.join(5)
-        server.close()
-
-    return server, arm, stop
 
 
 def test_keyed_session_and_mismatched_keys():

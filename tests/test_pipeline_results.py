@@ -35,14 +35,15 @@ def test_constraints_pin_mujoco_and_jax():
 
 @pytest.mark.parametrize("path", RESULTS, ids=[p.parent.name for p in RESULTS])
 def test_stored_result_made_with_pinned_versions(path):
-    result = json.loads(path.read_text())
+    text = path.read_text()
+    result = json.loads(text)
     prov = result.get("provenance")
     assert prov is not None, f"{path.parent.name}: no provenance (regenerate it)"
     versions = {k.lower(): v for k, v in prov["versions"].items()}
     wrong = {k: (versions.get(k), v) for k, v in _pins().items() if versions.get(k) != v}
     assert not wrong, f"{path.parent.name}: (stored, pinned) versions differ: {wrong}"
     assert prov["backend"] == "cpu"
-    assert "/tmp/" not in path.read_text(), f"{path.parent.name}: a temporary path is stored"
+    assert "/tmp/" not in text, f"{path.parent.name}: a temporary path is stored"
 
 
 def test_cli_version_prints_the_running_versions(capsys):

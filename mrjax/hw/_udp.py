@@ -225,12 +225,10 @@ class UdpArm:
 
     def _send(self, kind: int, n: int, values=None) -> None:
         self._seq += 1
-        if self._key is None:
-            data = _pack(kind, n, self._seq, self.clock.now(), values)
-        elif kind == HELLO:
-            data = _pack(kind, n, self._seq, self.clock.now(), values, self._nonce, key=self._key)
-        else:
-            data = _pack(kind, n, self._seq, self.clock.now(), values, key=self._session)
+        # HELLO: the nonce, tagged with the key; the rest with the session key (without a key both are empty/None)
+        hello = kind == HELLO
+        data = _pack(kind, n, self._seq, self.clock.now(), values, self._nonce if hello else b"",
+                     key=self._key if hello else self._session)
         try:
             self._sock.sendto(data, self.peer)
         except OSError:  # the bridge unreachable for now (an ICMP error of an earlier datagram): UDP is lossy by
@@ -408,13 +406,11 @@ class UdpArmServer:
 
     def _send(self, kind: int, values, tail: bytes = b"") -> None:
         self._seq += 1
-        if self._key is None:
-            data = _pack(kind, self.n, self._seq, self.clock.now(), values, tail)
-        elif kind == INFO:
-            data = _pack(kind, self.n, self._seq, self.clock.now(), values, self._nonce_bridge + tail, key=self._key,
-                         context=self._nonce_loop)
-        else:
-            data = _pack(kind, self.n, self._seq, self.clock.now(), values, tail, key=self._session)
+        # INFO: the bridge's nonce first, tagged with the key over the loop's nonce; the rest with the session key
+        # (without a key the nonces are empty and both keys None)
+        info = kind == INFO
+        data = _pack(kind, self.n, self._seq, self.clock.now(), values, (self._nonce_bridge if info else b"") + tail,
+                     key=self._key if info else self._session, context=self._nonce_loop if info else b"")
         try:
             self._sock.sendto(data, self.client)
         except OSError:  # the loop's host unreachable for now: UDP is lossy by design, the loop's watchdog decides
