@@ -247,8 +247,18 @@ def test_constraints_experiment_filters_unreachable_grasps(provider, tmp_path):
         _, counts_x, extra = arm_pair_collisions(obj, ["barrett", "jaco"], gs, yaw_deg=p["yaw_deg"],
                                                  replanned=replanned)
         _, _, extra_first = arm_pair_collisions(obj, ["barrett", "jaco"], gs, yaw_deg=p["yaw_deg"], replan=False)
-        _, masks, qs, arms, bases, aps, hands = _reach(obj, ["barrett", "jaco"], gs, p["yaw_deg"], 0.65, True, True)
+        _, masks, qs, arms, bases, aps, hands, stats = _reach(obj, ["barrett", "jaco"], gs, p["yaw_deg"], 0.65,
+                                                              True, True)
         assert counts_x == counts_c and p["arm_pair_collisions"] == int(extra[(0, 1)].sum())
+        # what the paths did: of the grasps with a collision-free IK solution (the checked sets without paths),
+        # those with a path are the reachable ones, every other one lost for its reason
+        assert p["path_stats"] == stats and saved["poses"][res["poses"].index(p)]["path_stats"] == stats
+        for st, n, c, ap, m in zip(stats, sets_n, counts_c, aps, masks):
+            ik = np.asarray(n.ok)
+            assert st["ik"] == int(ik.sum()) and st["paths"] == c and sum(st["lost"].values()) == st["ik"] - c
+            assert st["lost"] == {r: sum(1 for g in np.nonzero(ik & ~ap.ok)[0] if ap.reason[g] == r)
+                                  for r in set(ap.reason[g] for g in np.nonzero(ik & ~ap.ok)[0])}
+            assert st["detours"] == int((ap.detour & m).sum()) and st["later_ik"] == int((ap.candidate[m] > 0).sum())
         # each closed hand on its arm at the grasp; the second robot's open hand on its path
         h0, h1 = hands
         assert h0["hand"].name == "barrett" and h1["hand"].name == "jaco"

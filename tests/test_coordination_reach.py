@@ -318,6 +318,8 @@ def test_approach_paths_clear_the_box_by_capsule_geometry():
     assert set(ap.reason) <= {"ok", "no grasp solution", "pre-grasp unreachable", "pre-grasp in collision",
                               "final approach in collision", "no path"}
     substeps = 4
+    np.testing.assert_array_equal(ap.candidate, np.where(ap.ok, 0, -1))
+    assert not ap.detour[~ap.ok].any()
     for g in np.nonzero(ap.ok)[0]:
         p = ap.paths[g]
         np.testing.assert_allclose(p[0], HOME["jaco"])
@@ -327,6 +329,10 @@ def test_approach_paths_clear_the_box_by_capsule_geometry():
         pts = np.concatenate([interpolate(a, b, 0.05) for a, b in zip(rrt[:-1], rrt[1:])]) if len(rrt) > 1 else rrt
         for gaps, lows in _link_gaps("jaco", pts, centre, h):
             assert np.all(gaps > 0.01 - 2e-3) and np.all(lows[1:] > 0.01 - 2e-3)
+        assert ap.detour[g] == (len(rrt) > 2)
+        if ap.detour[g]:  # the straight segment from home was tried first: some link comes within the clearance
+            line = interpolate(rrt[0], rrt[-1], 0.05)
+            assert min(min(gaps.min(), lows[1:].min()) for gaps, lows in _link_gaps("jaco", line, centre, h)) < 0.01 + 2e-3
         # the final approach: the palm on the line from the pre-grasp pose to the grasp pose, 1.5 cm per step
         for k, qk in enumerate(p[len(p) - substeps - 1:][::-1]):
             Tk = T_obj_base @ np.asarray(mk.forward_kinematics(arm, jnp.asarray(qk)))
@@ -634,6 +640,9 @@ def test_approach_paths_try_further_ik_solutions():
         for gaps, lows in _link_gaps("jaco", pts, centre, h):
             assert np.all(gaps > 0.01 - 2e-3) and np.all(lows[1:] > 0.01 - 2e-3)
         assert ap4.reason[g] == "ok" and ap1.reason[g] != "ok"
+        np.testing.assert_array_equal(ap4.q_grasp[g], q4[ap4.candidate[g], g])
+    assert np.all(ap4.candidate[ap1.ok] == 0) and np.all(ap4.candidate[ap4.ok & ~ap1.ok] >= 1)
+    assert np.all(ap4.candidate[~ap4.ok] == -1)
     with pytest.raises(InputError, match="solutions"):
         mco.grasp_reachability(gs, arm, T_obj_base, solutions=0)
     with pytest.raises(InputError, match="q_grasp"):

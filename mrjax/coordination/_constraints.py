@@ -95,6 +95,22 @@ class _Reach(NamedTuple):
     bases: list
     aps: list
     hands: list  # per robot {"hand", "T_ee_palm", "closed" (G, J) grasp joints, "open" (G, J) pre-shape joints}
+    path_stats: list  # per robot :func:`_path_stats` (None without paths)
+
+
+def _path_stats(reach_ik: np.ndarray, ap) -> dict:
+    """What the approach paths did to one robot's grasps: ``ik`` grasps with a collision-free IK solution,
+    ``paths`` of them with a path, ``detours`` of those whose RRT-Connect path is not the straight segment from
+    home, ``later_ik`` those ending in a later IK solution than the first, and ``lost``: per reason
+    (:class:`mrjax.coordination.ApproachPaths`' ``reason``), the grasps with a collision-free IK solution but no
+    path."""
+    reach_ik = np.asarray(reach_ik, dtype=bool)
+    lost: dict = {}
+    for g in np.nonzero(reach_ik & ~ap.ok)[0]:
+        lost[ap.reason[g]] = lost.get(ap.reason[g], 0) + 1
+    return {"ik": int(reach_ik.sum()), "paths": int((reach_ik & ap.ok).sum()),
+            "detours": int((reach_ik & ap.ok & ap.detour).sum()),
+            "later_ik": int((reach_ik & ap.ok & (ap.candidate > 0)).sum()), "lost": dict(sorted(lost.items()))}
 
 
 def _reach(obj, hands, grasps, yaw_deg, base_distance, arm_collisions, paths=False, seed=0,
@@ -109,7 +125,7 @@ def _reach(obj, hands, grasps, yaw_deg, base_distance, arm_collisions, paths=Fal
         raise InputError(f"ik_candidates: expected an int >= 1, got {ik_candidates!r}")
     arms, mounts = _mounts(hands)
     bases = base_poses(obj, len(hands), base_distance=base_distance, yaw=np.radians(yaw_deg))
-    sets, masks, qs, aps, mounted = [], [], [], [], []
+    sets, masks, qs, aps, mounted, stats = [], [], [], [], [], []
     for h, g, a, T, m in zip(hands, grasps, arms, bases, mounts):
         hand = models.load_hand(h)
         use_paths = paths and arm_collisions
@@ -118,15 +134,18 @@ def _reach(obj, hands, grasps, yaw_deg, base_distance, arm_collisions, paths=Fal
         ap = None
         if use_paths:
             ap = approach_paths(g, a, q, T, obj, approach=hand.approach_axis, T_ee_palm=m, hand=hand, seed=seed)
+            stats.append(_path_stats(reach, ap))
             reach = reach & ap.ok
             q = ap.q_grasp
         sets.append(_mark_unreachable(g, reach))
         masks.append(reach)
         qs.append(q)
         aps.append(ap)
+        if not use_paths:
+            stats.append(None)
         mounted.append({"hand": hand, "T_ee_palm": m, "closed": np.asarray(g.joints, dtype=float),
                         "open": hand.joints_for(np.asarray(g.preshape, dtype=float))})
-    return _Reach(sets, masks, qs, arms, bases, aps, mounted)
+    return _Reach(sets, masks, qs, arms, bases, aps, mounted, stats)
 
 
 def _arm_pairs(arms, qs, bases, aps=None, hands=None, *, replan=None, replanned=None) -> dict:
@@ -213,7 +232,8 @@ def reachable_sets(obj, hands: Sequence[str], grasps: Sequence, *, yaw_deg: floa
 
 def arm_pair_collisions(obj, hands: Sequence[str], grasps: Sequence, *, yaw_deg: float = 0.0,
                         base_distance: float = 0.65, arm_collisions: bool = True, paths: bool = True,
-                        ik_candidates: int = 4, replan: bool = True, replanned: dict | None = None):
+                        ik_candidates: int = 4, replan: bool = True, replanned: dict | None = None,
+                        path_stats: list | None = None):
     """:func:`reachable_sets` with the collisions between robots: ``(sets, counts, extra)``, where
     ``extra[(i, j)]`` (``(G_i, G_j)`` bool) marks the grasp pairs whose arm configurations intersect, each closed
     hand on its arm included (:func:`mrjax.coordination._reach.arms_collide`; hand against hand is the tables'
@@ -222,8 +242,12 @@ def arm_pair_collisions(obj, hands: Sequence[str], grasps: Sequence, *, yaw_deg:
     order) and, with ``replan``, robot j finds no other path around robot i standing at its grasp (its path
     planned once more with robot i as a :class:`mrjax.coordination.FixedArm`; ``replanned``, a dict, receives
     ``{(i, j, g_i, g_j): path or None}`` for each pair tried); for :func:`mrjax.coordination.quality_tables`'
-    ``extra_collisions``. Without ``arm_collisions`` no pair is marked."""
+    ``extra_collisions``. Without ``arm_collisions`` no pair is marked. ``path_stats``, a list, receives per robot
+    what the approach paths did to its grasps (a dict: ``ik`` grasps with a collision-free IK solution, ``paths``
+    of them with a path, ``detours``, ``later_ik``, ``lost`` per reason; None without paths)."""
     r = _reach(obj, list(hands), grasps, yaw_deg, base_distance, arm_collisions, paths, ik_candidates=ik_candidates)
+    if path_stats is not None:
+        path_stats.extend(r.path_stats)
     extra = _arm_pairs(r.arms, r.qs, r.bases, r.aps, r.hands, replan=(obj, r.sets) if replan else None,
                        replanned=replanned) if arm_collisions else {}
     return r.sets, [int(m.sum()) for m in r.masks], extra
@@ -284,13 +308,14 @@ def constraints_experiment(obj: str = "table_1.9kg", hands: Sequence[str] = ("ba
     poses = []
     for k in range(int(n_poses)):
         yaw_deg = 360.0 * k / n_poses
-        replanned = {}
+        replanned, path_stats = {}, []
         filtered, counts, extra = arm_pair_collisions(o, hands, grasps, yaw_deg=yaw_deg, base_distance=base_distance,
                                                       arm_collisions=arm_collisions, paths=paths,
                                                       ik_candidates=ik_candidates, replan=replan,
-                                                      replanned=replanned)
+                                                      replanned=replanned, path_stats=path_stats)
         entry = {"yaw_deg": yaw_deg, "reachable": counts, "kept": min(counts) >= min_reachable, "top": {},
-                 "arm_pair_collisions": _pair_count(extra), "replanned": _replan_counts(replanned)}
+                 "arm_pair_collisions": _pair_count(extra), "replanned": _replan_counts(replanned),
+                 "path_stats": path_stats}
         if entry["kept"]:
             tables = quality_tables(filtered, "epsilon", hands=hand_models, obj=o, extra_collisions=extra)
             true = np.asarray(tables.true)
@@ -320,6 +345,18 @@ def constraints_experiment(obj: str = "table_1.9kg", hands: Sequence[str] = ("ba
     for p in poses:
         lines.append(f"| {p['yaw_deg']:.0f}° | {p['reachable']} | {p['arm_pair_collisions']} | "
                      f"{p['replanned'][0]} / {p['replanned'][1]} | {'yes' if p['kept'] else 'no'} |")
+    for i, h in enumerate(hands):
+        st = [p["path_stats"][i] for p in poses if p["path_stats"] and p["path_stats"][i] is not None]
+        if st:
+            tot = {k: sum(x[k] for x in st) for k in ("ik", "paths", "detours", "later_ik")}
+            lost: dict = {}
+            for x in st:
+                for k, v in x["lost"].items():
+                    lost[k] = lost.get(k, 0) + v
+            lines += ["", f"Approach paths of the {h} hand, all poses: {tot['ik']} grasps with a collision-free IK "
+                         f"solution, {tot['paths']} with a path ({tot['detours']} with a detour, {tot['later_ik']} "
+                         f"in a later IK solution than the first); lost: "
+                         + (", ".join(f"{k} {v}" for k, v in sorted(lost.items())) or "none") + "."]
     md = "\n".join(lines) + "\n"
     result = {"object": _model_name(obj), "hands": hands, "arms": [MOUNTS[h][0] for h in hands],
               "n_hypotheses": int(n_hypotheses), "ps": float(ps), "base_distance": float(base_distance),

@@ -548,6 +548,9 @@ class ApproachPaths:
             unless one succeeded).
         q_grasp: ``(G, n)`` the grasp configuration each path ends in (a row of the candidates; NaN where not
             ``ok``).
+        candidate: ``(G,)`` int, the index of that candidate configuration (0: the first; -1 where not ``ok``).
+        detour: ``(G,)`` bool, RRT-Connect's path is not the straight joint-space segment from home (False where
+            not ``ok``).
     """
 
     ok: np.ndarray
@@ -555,6 +558,8 @@ class ApproachPaths:
     q_pre: np.ndarray
     reason: list
     q_grasp: np.ndarray
+    candidate: np.ndarray
+    detour: np.ndarray
 
 
 def approach_paths(grasps, arm, q_grasp, T_obj_base, obj, *, approach, T_ee_palm=None, standoff: float = 0.08,
@@ -685,6 +690,7 @@ def approach_paths(grasps, arm, q_grasp, T_obj_base, obj, *, approach, T_ee_palm
             retreat[k][alive] = q[alive]
         q_pre = np.where(alive[:, None], retreat[-1], np.nan)
         paths = [None] * G
+        detour = np.zeros(G, bool)
 
         def approach_clear(g):
             segs = [interpolate(retreat[k + 1, g], retreat[k, g], resolution) for k in range(substeps)]
@@ -709,25 +715,30 @@ def approach_paths(grasps, arm, q_grasp, T_obj_base, obj, *, approach, T_ee_palm
                                    max_iters=max_iters, seed=seed + int(g) + 7919 * attempt)
                 if plan.found:
                     paths[g] = np.concatenate([plan.path, retreat[substeps - 1::-1, g]])
+                    detour[g] = len(plan.path) > 2
                     reason[g] = "ok"
                 else:
                     reason[g] = "no path"
-        return reason, paths, q_pre
+        return reason, paths, q_pre, detour
 
-    reason, paths, q_pre = attempt(cands[0], np.ones(G, bool), 0)
-    chosen = np.where(np.array([r == "ok" for r in reason])[:, None], cands[0], np.nan)
+    reason, paths, q_pre, detour = attempt(cands[0], np.ones(G, bool), 0)
+    ok = np.array([r == "ok" for r in reason], dtype=bool)
+    chosen = np.where(ok[:, None], cands[0], np.nan)
+    candidate = np.where(ok, 0, -1)
     for k in range(1, len(cands)):
         # a grasp whose first configuration failed tries the next one (another IK branch); the reason kept is the
         # first configuration's unless one succeeds
         todo = np.array([r != "ok" for r in reason]) & np.all(np.isfinite(cands[k]), axis=1)
         if not todo.any():
             break
-        r_k, p_k, pre_k = attempt(cands[k], todo, k)
+        r_k, p_k, pre_k, det_k = attempt(cands[k], todo, k)
         for g in np.nonzero(todo)[0]:
             if r_k[g] == "ok":
                 reason[g], paths[g], q_pre[g], chosen[g] = "ok", p_k[g], pre_k[g], cands[k, g]
+                candidate[g], detour[g] = k, det_k[g]
     ok = np.array([r == "ok" for r in reason], dtype=bool)
-    return ApproachPaths(ok=ok, paths=paths, q_pre=q_pre, reason=reason, q_grasp=chosen)
+    return ApproachPaths(ok=ok, paths=paths, q_pre=q_pre, reason=reason, q_grasp=chosen, candidate=candidate,
+                         detour=detour)
 
 
 def path_collisions(arm_a, q_a, T_obj_base_a, arm_b, paths_b, T_obj_base_b, *, resolution: float = 0.05,
