@@ -116,6 +116,9 @@ def test_experiments_small(tmp_path):
     assert "synthetic" in md and "| CZ | DI | DA | DE |" in md
     saved = json.loads((tmp_path / "experiment_1" / "results.json").read_text())
     assert saved["average_percent"]["CZ"] == pytest.approx(100.0)
+    # the file names its maps relative to its folder; the result returned, as written
+    assert "maps/box.png" in saved["maps"] and (tmp_path / "experiment_1" / "maps" / "box.png").as_posix() in r1["maps"]
+    assert [(tmp_path / "experiment_1" / m).as_posix() for m in saved["maps"]] == r1["maps"]
     # the versions that made it: those of the running process, read independently here
     import jax
     import mujoco

@@ -44,6 +44,8 @@ def test_stored_result_made_with_pinned_versions(path):
     assert not wrong, f"{path.parent.name}: (stored, pinned) versions differ: {wrong}"
     assert prov["backend"] == "cpu"
     assert "/tmp/" not in text, f"{path.parent.name}: a temporary path is stored"
+    for m in result.get("maps", []):  # relative to the results' folder (a few are committed: docs/reproduction.md)
+        assert not Path(m).is_absolute() and Path(m).parts[0] == "maps" and ".." not in Path(m).parts, m
 
 
 def test_cli_version_prints_the_running_versions(capsys):

@@ -6,7 +6,8 @@ friction=...) -> CoordinationTables`` — the synthetic planar world by default
 pipeline — runs all nine approaches, and writes into ``out/experiment_<k>/``:
 
 - ``results.json``: every case, choice, quality and % of the CZ optimum, averages, sign
-  tests, the settings and the table ``source`` ("synthetic" or "pipeline");
+  tests, the settings, the table ``source`` ("synthetic" or "pipeline") and the ``maps``
+  (relative to the folder);
 - ``table.md``: the Markdown tables of "% of optimal" per approach;
 - ``maps/*.png``: joint quality maps of Fig. 5.6/5.8 (collision / not force closure /
   quality colour scale) for two-robot cases.
@@ -147,9 +148,11 @@ def _write(out, k: int, result: dict, md: str) -> dict:
         return result
     d = Path(out) / f"experiment_{k}"
     result["provenance"] = provenance()
-    atomic_write_json(d / "results.json", result)
+    maps = result.get("maps", [])
+    # the file names its maps relative to its own folder, so the folder can move (or be committed) as a whole
+    atomic_write_json(d / "results.json", {**result, "maps": [Path(m).relative_to(d).as_posix() for m in maps]})
     atomic_write_text(d / "table.md", md.rstrip() + "\n")
-    result["files"] = [str(d / "results.json"), str(d / "table.md")] + result.get("maps", [])
+    result["files"] = [str(d / "results.json"), str(d / "table.md")] + maps
     return result
 
 
