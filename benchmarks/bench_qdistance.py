@@ -66,6 +66,7 @@ def _highs_signed(a, U):
 
 
 def run(quick: bool) -> dict:
+    import mrjax.quality._qdistance as Q
     from mrjax.quality._qdistance import _evaluate, _primal_solve, q_distance_info
     from mrjax.quality._tasks import cross_polytope
 
@@ -114,14 +115,22 @@ def run(quick: bool) -> dict:
             )
             # the same chains in other schedules (lock step: a block runs until its slowest chain ends;
             # the default is the work queue), measured on the same problems in the same run
+            # and the primal fallback in one round of size // 32 (the previous schedule; default: FALLBACK_DIVISORS)
+            one_round = ("work queue, fallback in one round of size // 32 (previous schedule)", None, None, (32,))
             if on_gpu and not quick:
-                variants = [("lock step, chunk 16384 (previous default)", 16384, 0), (f"lock step, one block of {N}", N, 0),
-                            ("work queue, 8192 slots", None, 8192), ("work queue, 131072 slots", None, 131072)]
+                variants = [one_round, ("lock step, chunk 16384 (previous default)", 16384, 0, None),
+                            (f"lock step, one block of {N}", N, 0, None),
+                            ("work queue, 8192 slots", None, 8192, None), ("work queue, 131072 slots", None, 131072, None)]
             else:
-                variants = [("lock step (vmap, no work queue)", None, 0)]
-            for label, ch, sl in variants:
-                def call_v(ch=ch, sl=sl):
-                    info_v = q_distance_info(wd, Ud, validate=False, chunk=ch, slots=sl)
+                variants = [one_round, ("lock step (vmap, no work queue)", None, 0, None)]
+            for label, ch, sl, fb in variants:
+                def call_v(ch=ch, sl=sl, fb=fb):
+                    default_fb = Q.FALLBACK_DIVISORS
+                    Q.FALLBACK_DIVISORS = fb or default_fb
+                    try:
+                        info_v = q_distance_info(wd, Ud, validate=False, chunk=ch, slots=sl)
+                    finally:
+                        Q.FALLBACK_DIVISORS = default_fb
                     info_v.q.block_until_ready()
                     return info_v
 

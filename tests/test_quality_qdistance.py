@@ -1,5 +1,6 @@
 """Signed Q-distance (Ch. 3.3.2, (3.17), (3.23)) against a HiGHS reference written from the definitions."""
 
+import dataclasses
 import json
 
 import jax
@@ -356,3 +357,34 @@ def test_tasks_data_match_their_definition():
     a_other[[0, 3, 9]] *= 3.0  # reach further along directions the task does not need
     q0, q_task, q_other = (float(x) for x in q_distance(np.stack([a, a_task, a_other]), U))
     assert abs(q0 - 0.5) < 1e-12 and abs(q_task - 1.5) < 1e-12 and abs(q_other - 0.5) < 1e-12
+
+
+@pytest.mark.parametrize("divisors", [(256, 32), (512, 128)])
+def test_fallback_rounds_solve_every_marked_set_by_the_primal_simplex(divisors):
+    """The primal fallback (_fallback) gathers the sets whose chain bases failed verification in rounds of
+    static size (one narrow round, then wide rounds while any remain): with far more marked sets than one
+    round holds, every marked set must end with exactly the primal simplex's bases and flags, the unmarked
+    ones untouched, and none left marked; the values then agree with HiGHS."""
+    from mrjax.quality import _qdistance as Q
+
+    rng = np.random.default_rng(7)
+    N = 1024
+    w, mask = random_wrench_sets(rng, N)
+    U = 0.5 * np.asarray(cross_polytope(1.0))
+    w, mask, Uj = jnp.asarray(w), jnp.asarray(mask), jnp.asarray(U)
+    sv = jax.jit(jax.vmap(lambda a, m: Q._chain_solve(a, m, Uj, None)))(w, mask)
+    marked = np.zeros(N, bool)
+    marked[rng.choice(N, size=37, replace=False)] = True  # > N // 512 + N // 128 per round: several rounds
+    sv = dataclasses.replace(sv, needs_fallback=jnp.asarray(marked) | sv.needs_fallback)
+    marked = np.asarray(sv.needs_fallback)
+    out = jax.jit(lambda sv: Q._fallback(w, mask, Uj, sv, None, divisors))(sv)
+    prim = jax.jit(jax.vmap(lambda a, m: Q._primal_solve(a, m, Uj, None)))(w, mask)
+    assert not np.any(np.asarray(out.needs_fallback))
+    for name in ("fc", "k_star", "basis_g", "basis_p", "ok_p", "certified", "iterations"):
+        got, want, before = (np.asarray(getattr(x, name)) for x in (out, prim, sv))
+        np.testing.assert_array_equal(got[marked], want[marked], err_msg=name)
+        np.testing.assert_array_equal(got[~marked], before[~marked], err_msg=name)
+    q = np.asarray(jax.vmap(lambda a, m, s: Q._evaluate(a, m, Uj, s))(w, mask, out).q)
+    for s in np.flatnonzero(marked)[:12]:
+        ref = ref_signed(np.asarray(w[s])[np.asarray(mask[s])], U)
+        assert abs(q[s] - ref) <= 1e-7 * max(1.0, abs(ref)), (s, q[s], ref)

@@ -313,15 +313,16 @@ def q_distance_kernel(
 
 
 @full_precision
-def _q_block(w, mask, U, max_iter, slots=0):
+def _q_block(w, mask, U, max_iter, slots=0, fallback=None):
     """One block of problems: the chains, the fallback on the gathered failures only, then the values.
 
     ``slots > 0``: both chains run through the work queue of
     :func:`solve_lp_dual_chain_queue` (``slots`` lanes, refilled as chains
     end; same pivots and results); ``slots = 0``: one vmapped lock-step
     batch (it runs until the block's slowest chain ends).
-    The failures are solved ``F = max(8, size // 32)`` at a time in a
-    ``while_loop`` (usually zero or one round), so the primal fallback's many
+    The failures are gathered and solved in rounds (:func:`_fallback`: one of
+    ``max(8, size // 256)`` sets, then ``max(8, size // 32)`` at a time; usually
+    zero or one round), so the primal fallback's many
     pivots are paid for those problems alone, not by the whole block in lock
     step. Only bases and flags pass through the loops; the differentiable
     values are evaluated afterwards.
@@ -341,29 +342,46 @@ def _q_block(w, mask, U, max_iter, slots=0):
         sv = jax.vmap(_chain_finish, in_axes=(0, 0, u_ax, 0, 0))(w0, mask, U0, sol_g, sol_p)
     else:
         sv = jax.vmap(lambda w_, m_, U_: _chain_solve(w_, m_, U_, max_iter), in_axes=(0, 0, u_ax))(w0, mask, U0)
-    sv = _fallback(w0, mask, U0, sv, max_iter)
+    sv = _fallback(w0, mask, U0, sv, max_iter, fallback)
     return jax.vmap(_evaluate, in_axes=(0, 0, u_ax, 0))(w, mask, U, sv)
 
 
-def _fallback(w0, mask, U0, sv: _Solved, max_iter) -> _Solved:
+FALLBACK_DIVISORS = (256, 32)
+"""Rounds of the primal fallback in :func:`_fallback`: one round of ``max(8, size // 256)`` gathered sets, then
+rounds of ``max(8, size // 32)`` while failures remain. Failures are rare (float32: about 1 in 450 sets on
+bench_qdistance's workload, none seen in float64), so the first round usually ends it, and a lock-step round
+costs in proportion to its lanes on a CPU and in time on an accelerator; the wide rounds bound the round count
+when many sets fail. Measured in ``python -m benchmarks qdistance`` against one wide round (the previous
+schedule, row "fallback in one round of size // 32")."""
+
+
+def _fallback(w0, mask, U0, sv: _Solved, max_iter, divisors=None) -> _Solved:
     """The primal fallback of :func:`_q_block` on the sets whose chain bases failed verification, gathered
-    ``F = max(8, size // 32)`` at a time (inputs without derivatives; ``U0`` shared ``(K, 6)`` or ``(size, K, 6)``)."""
+    in rounds (:data:`FALLBACK_DIVISORS`: one round of ``max(8, size // 256)``, then ``max(8, size // 32)`` at a
+    time; inputs without derivatives; ``U0`` shared ``(K, 6)`` or ``(size, K, 6)``)."""
     size = w0.shape[0]
     shared_U = U0.ndim == 2
     u_ax = None if shared_U else 0
-    F = min(size, max(8, size // 32))
+    divisors = FALLBACK_DIVISORS if divisors is None else tuple(divisors)
 
-    def cond(sv):
-        return jnp.any(sv.needs_fallback)
+    def body_of(F):
+        def body(carry):
+            sv, n = carry
+            idx = jnp.nonzero(sv.needs_fallback, size=F, fill_value=size)[0]
+            take = jnp.minimum(idx, size - 1)
+            Ub = U0 if shared_U else U0[take]
+            sub = jax.vmap(lambda w_, m_, U_: _primal_solve(w_, m_, U_, max_iter), in_axes=(0, 0, u_ax))(
+                w0[take], mask[take], Ub)
+            return jax.tree_util.tree_map(lambda full, part: full.at[idx].set(part, mode="drop"), sv, sub), n + 1
+        return body
 
-    def body(sv):
-        idx = jnp.nonzero(sv.needs_fallback, size=F, fill_value=size)[0]
-        take = jnp.minimum(idx, size - 1)
-        Ub = U0 if shared_U else U0[take]
-        sub = jax.vmap(lambda w_, m_, U_: _primal_solve(w_, m_, U_, max_iter), in_axes=(0, 0, u_ax))(w0[take], mask[take], Ub)
-        return jax.tree_util.tree_map(lambda full, part: full.at[idx].set(part, mode="drop"), sv, sub)
-
-    return lax.while_loop(cond, body, sv)
+    for stage, div in enumerate(divisors):
+        F = min(size, max(8, size // div))
+        last = stage == len(divisors) - 1
+        # every stage but the last runs at most one round
+        cond = lambda c, last=last: jnp.any(c[0].needs_fallback) & (last | (c[1] < 1))  # noqa: E731
+        sv, _ = lax.while_loop(cond, body_of(F), (sv, jnp.int32(0)))
+    return sv
 
 
 def _unpack(ws) -> tuple:
@@ -439,18 +457,18 @@ def _bucket(size: int, chunk: int) -> int:
     return min(b, chunk)
 
 
-@functools.partial(jax.jit, static_argnames=("max_iter", "chunk", "slots"))
-def _q_flat(w, mask, U, *, max_iter, chunk, slots):
+@functools.partial(jax.jit, static_argnames=("max_iter", "chunk", "slots", "fallback"))
+def _q_flat(w, mask, U, *, max_iter, chunk, slots, fallback=FALLBACK_DIVISORS):
     """``(N, W, 6)`` wrench sets, ``(K, 6)`` or ``(N, K, 6)`` Q-sets -> QDistanceInfo of shape (N,)."""
     size = w.shape[0]
     if size <= chunk:
-        return _q_block(w, mask, U, max_iter, slots)
+        return _q_block(w, mask, U, max_iter, slots, fallback)
     n = size // chunk  # _bucket pads to a multiple of chunk
     split = lambda x: x.reshape((n, chunk) + x.shape[1:])  # noqa: E731
     if U.ndim == 2:
-        out = lax.map(lambda xs: _q_block(xs[0], xs[1], U, max_iter, slots), (split(w), split(mask)))
+        out = lax.map(lambda xs: _q_block(xs[0], xs[1], U, max_iter, slots, fallback), (split(w), split(mask)))
     else:
-        out = lax.map(lambda xs: _q_block(xs[0], xs[1], xs[2], max_iter, slots), (split(w), split(mask), split(U)))
+        out = lax.map(lambda xs: _q_block(xs[0], xs[1], xs[2], max_iter, slots, fallback), (split(w), split(mask), split(U)))
     return jax.tree_util.tree_map(lambda x: x.reshape((size,) + x.shape[2:]), out)
 
 
@@ -470,7 +488,7 @@ def _q_batch(w, mask, U, *, max_iter, chunk, slots):
     if U.ndim > 2:
         U = jnp.broadcast_to(U, batch + (K, 6)).reshape((size, K, 6))
         U = jnp.concatenate([U, jnp.broadcast_to(U[:1], (pad, K, 6))], axis=0) if size else jnp.zeros((pad, K, 6), U.dtype)
-    out = _q_flat(w, mask, U, max_iter=max_iter, chunk=chunk, slots=min(slots, chunk))
+    out = _q_flat(w, mask, U, max_iter=max_iter, chunk=chunk, slots=min(slots, chunk), fallback=tuple(FALLBACK_DIVISORS))
     return jax.tree_util.tree_map(lambda x: x[:size].reshape(batch), out)
 
 
