@@ -352,7 +352,8 @@ rounds of ``max(8, size // 32)`` while failures remain. Failures are rare (float
 bench_qdistance's workload, none seen in float64), so the first round usually ends it, and a lock-step round
 costs in proportion to its lanes on a CPU and in time on an accelerator; the wide rounds bound the round count
 when many sets fail. Measured in ``python -m benchmarks qdistance`` against one wide round (the previous
-schedule, row "fallback in one round of size // 32")."""
+schedule, row "fallback in one round of size // 32"): one CPU core, 8,192 float32 sets, 0.869 -> 0.834 s;
+one H100, 262,144 float32 sets, 1.008x (the fallback is a small part of the whole there)."""
 
 
 def _fallback(w0, mask, U0, sv: _Solved, max_iter, divisors=None) -> _Solved:
