@@ -362,7 +362,7 @@ def test_tasks_data_match_their_definition():
 @pytest.mark.parametrize("divisors", [(256, 32), (512, 128)])
 def test_fallback_rounds_solve_every_marked_set_by_the_primal_simplex(divisors):
     """The primal fallback (_fallback) gathers the sets whose chain bases failed verification in rounds of
-    static size (one narrow round, then wide rounds while any remain): with far more marked sets than one
+    static size (one narrow round, then wide rounds while any remain): with more marked sets than one
     round holds, every marked set must end with exactly the primal simplex's bases and flags, the unmarked
     ones untouched, and none left marked; the values then agree with HiGHS."""
     from mrjax.quality import _qdistance as Q
@@ -374,7 +374,7 @@ def test_fallback_rounds_solve_every_marked_set_by_the_primal_simplex(divisors):
     w, mask, Uj = jnp.asarray(w), jnp.asarray(mask), jnp.asarray(U)
     sv = jax.jit(jax.vmap(lambda a, m: Q._chain_solve(a, m, Uj, None)))(w, mask)
     marked = np.zeros(N, bool)
-    marked[rng.choice(N, size=37, replace=False)] = True  # > N // 512 + N // 128 per round: several rounds
+    marked[rng.choice(N, size=77, replace=False)] = True  # more than one round of either stage holds
     sv = dataclasses.replace(sv, needs_fallback=jnp.asarray(marked) | sv.needs_fallback)
     marked = np.asarray(sv.needs_fallback)
     out = jax.jit(lambda sv: Q._fallback(w, mask, Uj, sv, None, divisors))(sv)
