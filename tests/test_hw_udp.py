@@ -158,8 +158,8 @@ def test_loop_over_udp_delivers_every_command_and_converges():
 def test_bridge_stops_the_arm_when_commands_stop_or_on_stop(bridge):
     server, arm = bridge
     ua = hw.UdpArm(server.address)
+    t_cmd = time.perf_counter()  # before the send: the bridge may take the command before command_velocity returns
     ua.command_velocity([0.1, 0.1, 0.1])
-    t_cmd = time.perf_counter()
     assert _wait(lambda: arm.stops == 1)  # the loop went silent: the command timeout stops the arm
     waited = arm.stop_times[0] - t_cmd
     assert 0.05 <= waited < 0.05 + 0.5, waited  # a few 2 ms periods, with room for a loaded CI machine
