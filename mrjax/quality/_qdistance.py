@@ -351,7 +351,8 @@ FALLBACK_DIVISORS = (256, 32)
 rounds of ``max(8, size // 32)`` while failures remain. Failures are rare (float32: about 1 in 450 sets on
 bench_qdistance's workload, none seen in float64), so the first round usually ends it, and a lock-step round
 costs in proportion to its lanes on a CPU and in time on an accelerator; the wide rounds bound the round count
-when many sets fail. Measured in ``python -m benchmarks qdistance`` against one wide round (the previous
+when many sets fail. Read at each :func:`q_distance_info` call (a static argument of the compiled kernel).
+Measured in ``python -m benchmarks qdistance`` against one wide round (the previous
 schedule, row "fallback in one round of size // 32"): one CPU core, 8,192 float32 sets, 0.869 -> 0.834 s;
 one H100, 262,144 float32 sets, 1.008x (the fallback is a small part of the whole there)."""
 
@@ -363,7 +364,7 @@ def _fallback(w0, mask, U0, sv: _Solved, max_iter, divisors=None) -> _Solved:
     size = w0.shape[0]
     shared_U = U0.ndim == 2
     u_ax = None if shared_U else 0
-    divisors = FALLBACK_DIVISORS if divisors is None else tuple(divisors)
+    divisors = FALLBACK_DIVISORS if divisors is None else divisors
 
     def body_of(F):
         def body(carry):
@@ -379,7 +380,8 @@ def _fallback(w0, mask, U0, sv: _Solved, max_iter, divisors=None) -> _Solved:
     for stage, div in enumerate(divisors):
         F = min(size, max(8, size // div))
         last = stage == len(divisors) - 1
-        # every stage but the last runs at most one round
+        # every stage but the last runs at most one round (a while_loop, not a cond: under vmap a cond would run
+        # its round for every batch element, the loop only while one of them has a set left)
         cond = lambda c, last=last: jnp.any(c[0].needs_fallback) & (last | (c[1] < 1))  # noqa: E731
         sv, _ = lax.while_loop(cond, body_of(F), (sv, jnp.int32(0)))
     return sv
@@ -459,7 +461,7 @@ def _bucket(size: int, chunk: int) -> int:
 
 
 @functools.partial(jax.jit, static_argnames=("max_iter", "chunk", "slots", "fallback"))
-def _q_flat(w, mask, U, *, max_iter, chunk, slots, fallback=FALLBACK_DIVISORS):
+def _q_flat(w, mask, U, *, max_iter, chunk, slots, fallback):
     """``(N, W, 6)`` wrench sets, ``(K, 6)`` or ``(N, K, 6)`` Q-sets -> QDistanceInfo of shape (N,)."""
     size = w.shape[0]
     if size <= chunk:
