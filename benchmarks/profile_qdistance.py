@@ -65,12 +65,20 @@ def _summarise(trace_file: Path, top: int) -> str:
     return "\n".join(out)
 
 
+def _timed(f) -> float:
+    t = time.perf_counter()
+    f()
+    return time.perf_counter() - t
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="python -m benchmarks.profile_qdistance")
     ap.add_argument("--n", type=int, default=262144)
     ap.add_argument("--dtype", default="float32")
     ap.add_argument("--out", default=os.environ.get("OUT", "/tmp/qd_profile"))
     ap.add_argument("--top", type=int, default=45)
+    ap.add_argument("--kernels", default="", help="comma-separated chain kernels to time against the first")
+    ap.add_argument("--profile-kernel", default=None, help="the chain kernel of the profiled call")
     args = ap.parse_args(argv)
 
     import jax
@@ -85,7 +93,24 @@ def main(argv=None) -> int:
     with jax.enable_x64(args.dtype == "float64"):
         w = jnp.asarray(_wrench_sets(np.random.default_rng(0), args.n), args.dtype)
         U = jnp.asarray(0.5 * np.asarray(cross_polytope(1.0)), args.dtype)
-        fn = lambda: jax.block_until_ready(q_distance_info(w, U, validate=False))  # noqa: E731
+        for i, kern in enumerate(k for k in args.kernels.split(",") if k):
+            try:
+                f = lambda: jax.block_until_ready(q_distance_info(w, U, validate=False, kernel=kern))  # noqa: E731
+                t = time.perf_counter()
+                res = f()
+                first = time.perf_counter() - t
+                best = min(_timed(f) for _ in range(3))
+                if i == 0:
+                    base, ref = best, res
+                dq = float(jnp.max(jnp.where(jnp.isfinite(ref.q), jnp.abs(res.q - ref.q), 0.0)))
+                print(f"kernel {kern:16s} {args.dtype}: first {first:6.2f} s, best {best * 1e3:8.1f} ms, "
+                      f"{args.n / best:.3g} sets/s, {base / best:5.2f}x the first kernel; max |dq| {dq:.2e}; "
+                      f"certified {float(jnp.mean(res.certified)):.4%}; same fc {bool(jnp.all(res.force_closure == ref.force_closure))}",
+                      flush=True)
+            except Exception as e:  # noqa: BLE001  (a diagnostic: report and go on)
+                print(f"kernel {kern}: FAILED {type(e).__name__}: {str(e)[-1500:]}", flush=True)
+        kw = {} if args.profile_kernel is None else dict(kernel=args.profile_kernel)
+        fn = lambda: jax.block_until_ready(q_distance_info(w, U, validate=False, **kw))  # noqa: E731
         t = time.perf_counter()
         info = fn()
         print(f"first call {time.perf_counter() - t:.2f} s; pivots mean {float(jnp.mean(info.iterations)):.1f}")

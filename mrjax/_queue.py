@@ -32,6 +32,7 @@ def work_queue(
     period: int = 8,
     active: Optional[jax.Array] = None,
     unroll: bool = False,
+    block_step: Optional[Callable] = None,
 ):
     """Run ``n`` problems through ``slots`` lanes; return the stacked ``result`` of each.
 
@@ -78,7 +79,10 @@ def work_queue(
 
     def body(carry):
         state, lane, ptr, out = carry
-        state = lax.fori_loop(0, period, lambda _, s: jax.vmap(guarded)(s), state, unroll=bool(unroll))
+        if block_step is None:
+            state = lax.fori_loop(0, period, lambda _, s: jax.vmap(guarded)(s), state, unroll=bool(unroll))
+        else:
+            state = block_step(state)
         fin = ~jax.vmap(running)(state) & (lane < N)
         idx = jnp.where(fin, lane, N)
         out = jax.tree_util.tree_map(lambda o, r: o.at[idx].set(r, mode="drop"), out, jax.vmap(result)(state))

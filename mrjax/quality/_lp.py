@@ -643,6 +643,10 @@ def solve_lp_dual_chain_queue(
     dynamic_order: bool = True,
     onehot: bool = False,
     unroll: bool = False,
+    kernel: str = "xla",
+    lanes: int = 8,
+    num_warps: Optional[int] = None,
+    interpret: bool = False,
 ) -> DualChainSolution:
     """:func:`solve_lp_dual_chain` for ``n_problems`` problems through a work queue of ``slots`` lanes.
 
@@ -669,11 +673,21 @@ def solve_lp_dual_chain_queue(
             values (exact), compared in ``python -m benchmarks qdparts``.
         unroll: static; unroll the ``period`` pivots between refills
             (:func:`mrjax._queue.work_queue`); same pivots and values.
+        kernel: static; ``"xla"`` (:func:`_chain_step`), or the padded-tile
+            formulation of :mod:`mrjax.quality._lp_tile` (same pivots; needs
+            ``dynamic_order``): ``"tile"`` as an XLA loop, ``"pallas"`` as one
+            Pallas kernel per ``period`` pivots of ``lanes`` lanes a program
+            (Triton on NVIDIA GPUs; ``interpret=True`` runs it anywhere, for tests).
 
     Returns:
         :class:`DualChainSolution` with a leading axis of ``n_problems``.
     """
     c0, A0, B0, _ = problem(jnp.int32(0))
+    if kernel != "xla":
+        return _chain_queue_tile(problem, n_problems, active, c0, A0, B0, slots=slots, period=period, max_iter=max_iter,
+                                 degenerate_switch=degenerate_switch, stop_on_infeasible=stop_on_infeasible,
+                                 dynamic_order=dynamic_order, kernel=kernel, lanes=lanes, num_warps=num_warps,
+                                 interpret=interpret)
     st = _ChainStatic(*_chain_shape(c0, A0, B0, max_iter), degenerate_switch, stop_on_infeasible, dynamic_order, onehot)
 
     def load(i, valid):
@@ -690,6 +704,40 @@ def solve_lp_dual_chain_queue(
         period=period,
         active=active,
         unroll=unroll,
+    )
+
+
+def _chain_queue_tile(problem, n_problems, active, c0, A0, B0, *, slots, period, max_iter, degenerate_switch,
+                      stop_on_infeasible, dynamic_order, kernel, lanes, num_warps, interpret):
+    """:func:`solve_lp_dual_chain_queue` on the padded tiles of :mod:`mrjax.quality._lp_tile`."""
+    from mrjax.quality import _lp_tile as lt
+
+    if kernel not in ("tile", "pallas"):
+        raise ValueError(f"kernel: expected 'xla', 'tile' or 'pallas', got {kernel!r}")
+    if not dynamic_order:
+        raise ValueError("kernel: the tile kernels implement the dynamic right-hand-side order only")
+    m, n = A0.shape
+    st = lt.tile_static(m, n, B0.shape[1], max_iter, degenerate_switch, stop_on_infeasible)
+
+    def load(i, valid):
+        c, A, B, cm = problem(i)
+        return lt.tile_init(c, A, B, cm, st, active=valid)
+
+    if kernel == "pallas":
+        steps = lambda cs, s: lt.tile_steps_pallas(cs, s, st, period, lanes=lanes,  # noqa: E731
+                                                      num_warps=num_warps, interpret=interpret)
+    else:
+        steps = lambda cs, s: lt.tile_steps_xla(cs, s, st, period)  # noqa: E731
+    return work_queue(
+        load,
+        None,
+        lambda cs: lt.tile_running(cs[1], st),
+        lambda cs: lt.tile_result(cs[1], st),
+        n_problems,
+        slots=slots,
+        period=period,
+        active=active,
+        block_step=lambda cs: (cs[0], steps(cs[0], cs[1])),
     )
 
 

@@ -313,7 +313,7 @@ def q_distance_kernel(
 
 
 @full_precision
-def _q_block(w, mask, U, max_iter, slots=0, fallback=None):
+def _q_block(w, mask, U, max_iter, slots=0, fallback=None, kernel="xla"):
     """One block of problems: the chains, the fallback on the gathered failures only, then the values.
 
     ``slots > 0``: both chains run through the work queue of
@@ -334,7 +334,7 @@ def _q_block(w, mask, U, max_iter, slots=0, fallback=None):
     w0, U0 = sg(w), sg(U)
     if slots:
         data = lambda i: _chain_data(w0[i], mask[i], U0 if shared_U else U0[i])  # noqa: E731
-        kw = dict(slots=slots, max_iter=max_iter)
+        kw = dict(slots=slots, max_iter=max_iter, **_kernel_options(kernel))
         sol_g = solve_lp_dual_chain_queue(lambda i: data(i)[0], size, stop_on_infeasible=True,
                                           unroll=unroll_gauge_chain(), **kw)
         fc = jnp.all(sol_g.status == LP_OPTIMAL, axis=-1)
@@ -446,6 +446,28 @@ def unroll_gauge_chain() -> bool:
     return jax.default_backend() != "cpu"
 
 
+CHAIN_KERNELS = ("xla", "tile", "pallas")
+
+
+def default_chain_kernel() -> str:
+    """How the dual-simplex chains run: ``"xla"`` (:func:`mrjax.quality._lp._chain_step` through XLA) on every
+    backend until the Pallas kernel (:mod:`mrjax.quality._lp_tile`) is measured faster on a GPU."""
+    return "xla"
+
+
+def _kernel_options(kernel: str) -> dict:
+    """Work-queue options of a chain kernel. ``"pallas"``: 16 pivots per launch, 8 lanes per program;
+    ``"pallas/P/L[/W]"`` sets the pivots per launch, lanes per program and warps (tuning, benchmarks)."""
+    name, *opt = kernel.split("/")
+    if name == "xla":
+        return {}
+    if name in ("pallas", "pallas-interpret"):
+        period, lanes, warps = (list(map(int, opt)) + [16, 8, 0][len(opt):])[:3]
+        return dict(kernel="pallas", period=period, lanes=lanes, num_warps=warps or None,
+                    interpret=name == "pallas-interpret")
+    return dict(kernel=name)
+
+
 def _bucket(size: int, chunk: int) -> int:
     """Padded problem count: 8, 12, 16, 24, 32, ... (2^k and 1.5 * 2^k) up to ``chunk``, then multiples of it.
 
@@ -460,22 +482,23 @@ def _bucket(size: int, chunk: int) -> int:
     return min(b, chunk)
 
 
-@functools.partial(jax.jit, static_argnames=("max_iter", "chunk", "slots", "fallback"))
-def _q_flat(w, mask, U, *, max_iter, chunk, slots, fallback):
+@functools.partial(jax.jit, static_argnames=("max_iter", "chunk", "slots", "fallback", "kernel"))
+def _q_flat(w, mask, U, *, max_iter, chunk, slots, fallback, kernel="xla"):
     """``(N, W, 6)`` wrench sets, ``(K, 6)`` or ``(N, K, 6)`` Q-sets -> QDistanceInfo of shape (N,)."""
     size = w.shape[0]
     if size <= chunk:
-        return _q_block(w, mask, U, max_iter, slots, fallback)
+        return _q_block(w, mask, U, max_iter, slots, fallback, kernel)
     n = size // chunk  # _bucket pads to a multiple of chunk
     split = lambda x: x.reshape((n, chunk) + x.shape[1:])  # noqa: E731
     if U.ndim == 2:
-        out = lax.map(lambda xs: _q_block(xs[0], xs[1], U, max_iter, slots, fallback), (split(w), split(mask)))
+        out = lax.map(lambda xs: _q_block(xs[0], xs[1], U, max_iter, slots, fallback, kernel), (split(w), split(mask)))
     else:
-        out = lax.map(lambda xs: _q_block(xs[0], xs[1], xs[2], max_iter, slots, fallback), (split(w), split(mask), split(U)))
+        out = lax.map(lambda xs: _q_block(xs[0], xs[1], xs[2], max_iter, slots, fallback, kernel),
+                      (split(w), split(mask), split(U)))
     return jax.tree_util.tree_map(lambda x: x.reshape((size,) + x.shape[2:]), out)
 
 
-def _q_batch(w, mask, U, *, max_iter, chunk, slots):
+def _q_batch(w, mask, U, *, max_iter, chunk, slots, kernel="xla"):
     """Broadcast the batch, flatten, pad to a bucket size, solve, unpad and reshape."""
     W = w.shape[-2]
     K = U.shape[-2]
@@ -491,7 +514,8 @@ def _q_batch(w, mask, U, *, max_iter, chunk, slots):
     if U.ndim > 2:
         U = jnp.broadcast_to(U, batch + (K, 6)).reshape((size, K, 6))
         U = jnp.concatenate([U, jnp.broadcast_to(U[:1], (pad, K, 6))], axis=0) if size else jnp.zeros((pad, K, 6), U.dtype)
-    out = _q_flat(w, mask, U, max_iter=max_iter, chunk=chunk, slots=min(slots, chunk), fallback=tuple(FALLBACK_DIVISORS))
+    out = _q_flat(w, mask, U, max_iter=max_iter, chunk=chunk, slots=min(slots, chunk), fallback=tuple(FALLBACK_DIVISORS),
+                 kernel=kernel)
     return jax.tree_util.tree_map(lambda x: x[:size].reshape(batch), out)
 
 
@@ -503,6 +527,7 @@ def q_distance_info(
     chunk: Optional[int] = None,
     slots: Optional[int] = None,
     validate: bool = True,
+    kernel: Optional[str] = None,
 ) -> QDistanceInfo:
     """Signed Q-distance with its parts (d-, d+) and solver flags (3.17, (3.23)).
 
@@ -523,6 +548,11 @@ def q_distance_info(
             Default 256 on a CPU (3.9x faster than lock step on 4,096 sets,
             measured), 32768 on accelerators.
         validate: check ``q_vertices`` (LP interior test) when concrete.
+        kernel: static; how the chains run (:data:`CHAIN_KERNELS`): ``"xla"``,
+            or the padded-tile formulation of :mod:`mrjax.quality._lp_tile`
+            (the same pivots) as an XLA loop (``"tile"``) or as a Pallas GPU
+            kernel, 16 pivots a launch (``"pallas"``); default
+            :func:`default_chain_kernel`.
 
     Returns:
         :class:`QDistanceInfo` with fields of the broadcast batch shape.
@@ -566,7 +596,12 @@ def q_distance_info(
         raise InputError(f"chunk: expected a positive int, got {chunk}")
     if slots < 0:
         raise InputError(f"slots: expected an int >= 0 (0: lock step), got {slots}")
-    return _q_batch(w.astype(dtype), mask, U.astype(dtype), max_iter=max_iter, chunk=chunk, slots=slots)
+    kernel = default_chain_kernel() if kernel is None else kernel
+    if not isinstance(kernel, str) or kernel.split("/")[0] not in CHAIN_KERNELS + ("pallas-interpret",):
+        raise InputError(f"kernel: expected one of {CHAIN_KERNELS}, got {kernel!r}")
+    if kernel != "xla" and not slots:
+        raise InputError(f"kernel: {kernel!r} runs the chains through the work queue; slots must be > 0, got {slots}")
+    return _q_batch(w.astype(dtype), mask, U.astype(dtype), max_iter=max_iter, chunk=chunk, slots=slots, kernel=kernel)
 
 
 def q_distance(
@@ -577,6 +612,7 @@ def q_distance(
     chunk: Optional[int] = None,
     slots: Optional[int] = None,
     validate: bool = True,
+    kernel: Optional[str] = None,
 ) -> Float[Array, "*batch"]:
     """Signed task-specific Q-distance (3.17; cooperative CQ (3.23) on the joint wrench set).
 
@@ -597,4 +633,5 @@ def q_distance(
     >>> round(float(q_distance(a, cross_polytope(1.0))), 6)  # nearest point: L1 norm 17
     -17.0
     """
-    return q_distance_info(ws, q_vertices, max_iter=max_iter, chunk=chunk, slots=slots, validate=validate).q
+    return q_distance_info(ws, q_vertices, max_iter=max_iter, chunk=chunk, slots=slots, validate=validate,
+                           kernel=kernel).q
