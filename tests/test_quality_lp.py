@@ -227,10 +227,15 @@ def test_dual_chain_inactive_and_stop_on_infeasible():
     assert int(skipped.status) == LP_SKIPPED and int(skipped.iterations) == 0
 
 
-@pytest.mark.parametrize("variant", [dict(onehot=True), dict(unroll=True), dict(unroll=True, period=16)])
+@pytest.mark.parametrize("variant", [
+    dict(onehot=True), dict(unroll=True), dict(unroll=True, period=16),
+    dict(kernel="tile"), dict(kernel="tile", stop_on_infeasible=True),
+    dict(kernel="pallas", interpret=True, period=8, lanes=4, stop_on_infeasible=True),
+])
 def test_dual_chain_queue_variants_are_exact(variant):
-    """The work queue with masked-sum indexing (onehot) or with the pivots between refills unrolled (the
-    accelerators' default for the gauge chain) follows exactly the default path's pivots and values."""
+    """The work queue with masked-sum indexing (onehot), with the pivots between refills unrolled (the
+    accelerators' default for the gauge chain), or on the padded tiles of mrjax.quality._lp_tile (an XLA loop,
+    or the Pallas kernel in interpret mode) follows exactly the default path's pivots and values."""
     from mrjax.quality._lp import solve_lp_dual_chain_queue
 
     rng = np.random.default_rng(11)
@@ -244,7 +249,8 @@ def test_dual_chain_queue_variants_are_exact(variant):
     mask = rng.random((N, n)) > 0.2
     c, A, B, mask = (jnp.asarray(x) for x in (c, A, B, mask))
     problem = lambda i: (c[i], A[i], B[i], mask[i])  # noqa: E731
-    ref = jax.jit(lambda: solve_lp_dual_chain_queue(problem, N, slots=16))()
+    soi = variant.get("stop_on_infeasible", False)
+    ref = jax.jit(lambda: solve_lp_dual_chain_queue(problem, N, slots=16, stop_on_infeasible=soi))()
     one = jax.jit(lambda: solve_lp_dual_chain_queue(problem, N, slots=16, **variant))()
     np.testing.assert_array_equal(np.asarray(one.status), np.asarray(ref.status))
     np.testing.assert_array_equal(np.asarray(one.basis), np.asarray(ref.basis))

@@ -306,6 +306,25 @@ def test_bad_input_raises():
         q_distance((a, np.ones(5, bool)), U)
     with pytest.raises(InputError, match="q_vertices"):
         q_distance(np.stack([a, a]), np.stack([U, U, U]))  # batches do not broadcast
+    with pytest.raises(InputError, match="kernel"):
+        q_distance(a, U, kernel="cuda")
+    with pytest.raises(InputError, match="kernel"):
+        q_distance(a, U, kernel="tile", slots=0)  # the tile kernels run through the work queue
+
+
+@pytest.mark.parametrize("kernel", ["tile", "pallas-interpret/8/4"])
+def test_tile_kernels_give_the_xla_kernels_values_and_flags(kernel):
+    """The chains on padded tiles (an XLA loop, or the Pallas GPU kernel run in interpret mode) give the same
+    signed Q-distance, parts and flags as the default XLA chain, on padded, degenerate and outside sets."""
+    rng = np.random.default_rng(21)
+    w, mask = random_wrench_sets(rng, 48)
+    U = random_q(rng)
+    ref = q_distance_info((w, mask), U, slots=16)
+    out = q_distance_info((w, mask), U, slots=16, kernel=kernel)
+    for name in ("q", "d_minus", "d_plus", "force_closure", "certified", "converged", "iterations"):
+        np.testing.assert_array_equal(np.asarray(getattr(out, name)), np.asarray(getattr(ref, name)), err_msg=name)
+    fc = np.asarray(ref.force_closure)
+    assert 0 < fc.sum() < len(fc)
 
 
 def test_float32_and_traces_once():
