@@ -116,19 +116,23 @@ def run(quick: bool) -> dict:
             # the same chains in other schedules (lock step: a block runs until its slowest chain ends;
             # the default is the work queue), measured on the same problems in the same run
             # and the primal fallback in one round of size // 32 (the previous schedule; default: FALLBACK_DIVISORS)
-            one_round = ("work queue, fallback in one round of size // 32 (previous schedule)", None, None, (32,))
+            # and the chains' other kernels (XLA's _chain_step, or the Pallas tile kernel of _lp_tile)
+            one_round = ("work queue, fallback in one round of size // 32 (previous schedule)", None, None, (32,), None)
+            default_kernel = Q.default_chain_kernel()
             if on_gpu and not quick:
-                variants = [one_round, ("lock step, chunk 16384 (previous default)", 16384, 0, None),
-                            (f"lock step, one block of {N}", N, 0, None),
-                            ("work queue, 8192 slots", None, 8192, None), ("work queue, 131072 slots", None, 131072, None)]
+                variants = [("work queue, XLA chain kernel (the previous default)", None, None, None, "xla")
+                            if default_kernel != "xla" else
+                            ("work queue, Pallas chain kernel (candidate)", None, None, None, "pallas"),
+                            one_round, ("lock step, chunk 16384 (previous default)", 16384, 0, None, "xla"),
+                            ("work queue, 8192 slots", None, 8192, None, None)]
             else:
-                variants = [one_round, ("lock step (vmap, no work queue)", None, 0, None)]
-            for label, ch, sl, fb in variants:
-                def call_v(ch=ch, sl=sl, fb=fb):
+                variants = [one_round, ("lock step (vmap, no work queue)", None, 0, None, None)]
+            for label, ch, sl, fb, kern in variants:
+                def call_v(ch=ch, sl=sl, fb=fb, kern=kern):
                     default_fb = Q.FALLBACK_DIVISORS
                     Q.FALLBACK_DIVISORS = fb or default_fb
                     try:
-                        info_v = q_distance_info(wd, Ud, validate=False, chunk=ch, slots=sl)
+                        info_v = q_distance_info(wd, Ud, validate=False, chunk=ch, slots=sl, kernel=kern)
                     finally:
                         Q.FALLBACK_DIVISORS = default_fb
                     info_v.q.block_until_ready()
