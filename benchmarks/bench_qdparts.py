@@ -27,8 +27,8 @@ def run(quick: bool) -> dict:
     import jax.numpy as jnp
 
     from mrjax.quality._lp import LP_OPTIMAL, solve_lp_dual_chain_queue
-    from mrjax.quality._qdistance import (_chain_data, _chain_finish, _evaluate, _fallback, default_slots,
-                                          q_distance_info, unroll_gauge_chain)
+    from mrjax.quality._qdistance import (_chain_data, _chain_finish, _evaluate, _fallback, _kernel_options,
+                                          default_slots, q_distance_info, unroll_gauge_chain)
     from mrjax.quality._tasks import cross_polytope
 
     on_gpu = jax.default_backend() != "cpu"
@@ -49,14 +49,18 @@ def run(quick: bool) -> dict:
                 return solve_lp_dual_chain_queue(lambda i: _chain_data(w[i], mask[i], U)[0], N, slots=slots,
                                                  stop_on_infeasible=True, **kw)
 
-            def dplus(w, mask, U, fc):
-                return solve_lp_dual_chain_queue(lambda i: _chain_data(w[i], mask[i], U)[1], N, ~fc, slots=slots)
+            def dplus(w, mask, U, fc, **kw):
+                return solve_lp_dual_chain_queue(lambda i: _chain_data(w[i], mask[i], U)[1], N, ~fc, slots=slots, **kw)
+
+            pallas = _kernel_options("pallas") if on_gpu else {}
 
             unroll = unroll_gauge_chain()
             g_fn = jax.jit(lambda w, m, U: gauge(w, m, U, unroll=False))
             g1_fn = jax.jit(lambda w, m, U: gauge(w, m, U, onehot=True, unroll=unroll))
             gu_fn = jax.jit(lambda w, m, U: gauge(w, m, U, unroll=True))
             gu16_fn = jax.jit(lambda w, m, U: gauge(w, m, U, unroll=True, period=16))
+            gp_fn = jax.jit(lambda w, m, U: gauge(w, m, U, **pallas))
+            pp_fn = jax.jit(lambda w, m, U, fc: dplus(w, m, U, fc, **pallas))
             args = (w, mask, U)
             sol_g = g_fn(*args)
             fc = jnp.all(sol_g.status == LP_OPTIMAL, axis=-1)
@@ -81,6 +85,11 @@ def run(quick: bool) -> dict:
 
             same = same_as(g1_fn(*args))
             same_u = all(same_as(f(*args)) for f in (gu_fn, gu16_fn))
+            if on_gpu:
+                sol_pl = gp_fn(*args)
+                notes.append(f"{dtype}: Pallas gauge chain: the same bases for "
+                             f"{float(jnp.mean(jnp.all(sol_pl.basis == sol_g.basis, axis=-1))):.4%} of the LPs, the same "
+                             f"status for {float(jnp.mean(sol_pl.status == sol_g.status)):.4%}")
             notes.append(f"{dtype}: onehot gauge chain gives the same bases and objectives: {same}; "
                          f"unrolled variants too: {same_u}; "
                          f"force closure {float(jnp.mean(fc)):.0%}; sets needing the primal fallback "
@@ -95,6 +104,8 @@ def run(quick: bool) -> dict:
                 "gauge chain, 8 pivots per refill unrolled": lambda: gu_fn(*args).objective,
                 "gauge chain, 16 pivots per refill unrolled (candidate)": lambda: gu16_fn(*args).objective,
                 "d+ LP (sets not force closure)": lambda: p_fn(*args, fc).objective,
+                **({"gauge chain, Pallas tile kernel (16 pivots a launch, 8 lanes a program)": lambda: gp_fn(*args).objective,
+                    "d+ LP, Pallas tile kernel": lambda: pp_fn(*args, fc).objective} if on_gpu else {}),
                 "basis verification (_chain_finish)": lambda: fin_fn(*args, sol_g, sol_p).certified,
                 "primal fallback on the sets whose bases fail verification (_fallback)":
                     lambda: fb_fn(*args, sv0).certified,
