@@ -35,12 +35,24 @@ def as_float_array(x, name: str):
 
 
 def check_finite(a, name: str) -> None:
-    """Raise if a concrete array holds NaN or inf."""
-    if is_concrete(a):
-        arr = np.asarray(a)
-        if not np.all(np.isfinite(arr)):
-            bad = int(np.size(arr) - np.count_nonzero(np.isfinite(arr)))
-            raise InputError(f"{name}: expected finite values, found {bad} NaN/inf entries")
+    """Raise if a concrete array holds NaN or inf.
+
+    An array on an accelerator is checked there (one reduction, one bool back):
+    copying it to the host first cost more than the kernels it guards (262,144
+    wrench sets, 302 MB in float32, on a GPU). Host and CPU arrays are checked
+    by NumPy (no copy; faster than an XLA reduction on a CPU).
+    """
+    if not is_concrete(a):
+        return
+    if isinstance(a, jax.Array) and any(d.platform != "cpu" for d in a.devices()):
+        if not (jnp.issubdtype(a.dtype, jnp.floating) or jnp.issubdtype(a.dtype, jnp.complexfloating)):
+            return
+        if bool(jnp.all(jnp.isfinite(a))):
+            return
+    arr = np.asarray(a)
+    if not np.all(np.isfinite(arr)):
+        bad = int(np.size(arr) - np.count_nonzero(np.isfinite(arr)))
+        raise InputError(f"{name}: expected finite values, found {bad} NaN/inf entries")
 
 
 def check_shape(a, name: str, trailing: Sequence[int | None], *, min_batch: int = 0) -> None:
