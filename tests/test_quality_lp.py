@@ -231,6 +231,7 @@ def test_dual_chain_inactive_and_stop_on_infeasible():
     dict(onehot=True), dict(unroll=True), dict(unroll=True, period=16),
     dict(kernel="tile"), dict(kernel="tile", stop_on_infeasible=True),
     dict(kernel="pallas", interpret=True, period=8, lanes=4, stop_on_infeasible=True),
+    dict(kernel="pallas", interpret=True, period=4, lanes=4, slots=10),  # lanes padded to a multiple of 4
 ])
 def test_dual_chain_queue_variants_are_exact(variant):
     """The work queue with masked-sum indexing (onehot), with the pivots between refills unrolled (the
@@ -249,9 +250,11 @@ def test_dual_chain_queue_variants_are_exact(variant):
     mask = rng.random((N, n)) > 0.2
     c, A, B, mask = (jnp.asarray(x) for x in (c, A, B, mask))
     problem = lambda i: (c[i], A[i], B[i], mask[i])  # noqa: E731
+    variant = dict(variant)
     soi = variant.get("stop_on_infeasible", False)
+    slots = variant.pop("slots", 16)
     ref = jax.jit(lambda: solve_lp_dual_chain_queue(problem, N, slots=16, stop_on_infeasible=soi))()
-    one = jax.jit(lambda: solve_lp_dual_chain_queue(problem, N, slots=16, **variant))()
+    one = jax.jit(lambda: solve_lp_dual_chain_queue(problem, N, slots=slots, **variant))()
     np.testing.assert_array_equal(np.asarray(one.status), np.asarray(ref.status))
     np.testing.assert_array_equal(np.asarray(one.basis), np.asarray(ref.basis))
     np.testing.assert_array_equal(np.asarray(one.iterations), np.asarray(ref.iterations))
