@@ -333,8 +333,8 @@ def tile_steps_pallas(cs: TileConsts, s: TileState, st: TileStatic, steps: int, 
     if not interpret:  # the Triton backend, named (a pallas_call on a GPU may default to Mosaic GPU)
         from jax.experimental.pallas import triton as plgpu
 
-        kw["compiler_params"] = plgpu.CompilerParams(num_warps=None if num_warps is None else int(num_warps),
-                                                     num_stages=1)
+        params = getattr(plgpu, "CompilerParams", None) or getattr(plgpu, "TritonCompilerParams")  # jax < 0.7: the latter
+        kw["compiler_params"] = params(num_warps=None if num_warps is None else int(num_warps), num_stages=1)
     out = pl.pallas_call(
         kernel,
         out_shape=[jax.ShapeDtypeStruct(x.shape, x.dtype) for x in s_leaves],
