@@ -310,6 +310,11 @@ def test_bad_input_raises():
         q_distance(a, U, kernel="cuda")
     with pytest.raises(InputError, match="kernel"):
         q_distance(a, U, kernel="tile", slots=0)  # the tile kernels run through the work queue
+    with pytest.raises(InputError, match="kernel"):
+        q_distance(a, U, kernel="pallas/x")
+    if jax.default_backend() == "cpu":
+        with pytest.raises(InputError, match="GPU"):
+            q_distance(a, U, kernel="pallas")
 
 
 @pytest.mark.parametrize("kernel", ["tile", "pallas-interpret/8/4"])

@@ -599,6 +599,12 @@ def q_distance_info(
     kernel = default_chain_kernel() if kernel is None else kernel
     if not isinstance(kernel, str) or kernel.split("/")[0] not in CHAIN_KERNELS + ("pallas-interpret",):
         raise InputError(f"kernel: expected one of {CHAIN_KERNELS}, got {kernel!r}")
+    try:
+        opts = _kernel_options(kernel)
+    except ValueError:
+        raise InputError(f"kernel: expected 'pallas' or 'pallas/<pivots per launch>/<lanes>[/<warps>]', got {kernel!r}") from None
+    if opts.get("kernel") == "pallas" and not opts["interpret"] and not accel:
+        raise InputError("kernel: 'pallas' compiles for a GPU (Triton); on a CPU use 'xla', 'tile' or 'pallas-interpret'")
     if kernel != "xla" and not slots:
         raise InputError(f"kernel: {kernel!r} runs the chains through the work queue; slots must be > 0, got {slots}")
     return _q_batch(w.astype(dtype), mask, U.astype(dtype), max_iter=max_iter, chunk=chunk, slots=slots, kernel=kernel)
