@@ -21,6 +21,17 @@ import jax.numpy as jnp
 from jax import lax
 
 
+def guard(step: Callable, running: Callable) -> Callable:
+    """``state -> state``: one ``step`` where ``running(state)``, else the state unchanged (one problem)."""
+
+    def guarded(s):
+        new = step(s)
+        r = running(s)
+        return jax.tree_util.tree_map(lambda a, b: jnp.where(r, a, b), new, s)
+
+    return guarded
+
+
 def work_queue(
     load: Callable,
     step: Callable,
@@ -64,10 +75,7 @@ def work_queue(
     def load_lane(i):
         return load(jnp.minimum(i, N - 1), i < N)
 
-    def guarded(s):
-        new = step(s)
-        r = running(s)
-        return jax.tree_util.tree_map(lambda a, b: jnp.where(r, a, b), new, s)
+    guarded = guard(step, running)
 
     lane = jnp.where(jnp.arange(S) < n_act, order[:S], N)
     state = jax.vmap(load_lane)(lane)

@@ -312,6 +312,8 @@ def test_bad_input_raises():
         q_distance(a, U, kernel="tile", slots=0)  # the tile kernels run through the work queue
     with pytest.raises(InputError, match="kernel"):
         q_distance(a, U, kernel="pallas/x")
+    with pytest.raises(InputError, match="kernel"):
+        q_distance(a, U, kernel="tile/8")  # options only for the Pallas kernel
     if jax.default_backend() == "cpu":
         with pytest.raises(InputError, match="GPU"):
             q_distance(a, U, kernel="pallas")

@@ -678,6 +678,7 @@ def solve_lp_dual_chain_queue(
             ``dynamic_order``): ``"tile"`` as an XLA loop, ``"pallas"`` as one
             Pallas kernel per ``period`` pivots of ``lanes`` lanes a program
             (Triton on NVIDIA GPUs; ``interpret=True`` runs it anywhere, for tests).
+            ``onehot`` and ``unroll`` apply to ``"xla"`` only.
 
     Returns:
         :class:`DualChainSolution` with a leading axis of ``n_problems``.

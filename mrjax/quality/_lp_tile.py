@@ -37,6 +37,7 @@ import jax_dataclasses as jdc
 from jax import lax
 from jaxtyping import Array, Float, Int
 
+from mrjax._queue import guard
 from mrjax.quality._lp import (
     LP_INFEASIBLE,
     LP_ITERATION_LIMIT,
@@ -283,9 +284,7 @@ def tile_result(s: TileState, st: TileStatic) -> DualChainSolution:
 
 
 def _guarded(cs, s, st):
-    new = tile_step(cs, s, st)
-    r = tile_running(s, st)
-    return jax.tree_util.tree_map(lambda a, b: jnp.where(r, a, b), new, s)
+    return guard(lambda x: tile_step(cs, x, st), lambda x: tile_running(x, st))(s)
 
 
 def tile_steps_xla(cs: TileConsts, s: TileState, st: TileStatic, steps: int) -> TileState:

@@ -459,6 +459,8 @@ def _kernel_options(kernel: str) -> dict:
     """Work-queue options of a chain kernel. ``"pallas"``: 16 pivots per launch, 8 lanes per program;
     ``"pallas/P/L[/W]"`` sets the pivots per launch, lanes per program and warps (tuning, benchmarks)."""
     name, *opt = kernel.split("/")
+    if name in ("xla", "tile") and opt:
+        raise ValueError(f"kernel {name!r} takes no options")
     if name == "xla":
         return {}
     if name in ("pallas", "pallas-interpret"):
@@ -602,7 +604,8 @@ def q_distance_info(
     try:
         opts = _kernel_options(kernel)
     except ValueError:
-        raise InputError(f"kernel: expected 'pallas' or 'pallas/<pivots per launch>/<lanes>[/<warps>]', got {kernel!r}") from None
+        raise InputError(f"kernel: expected 'xla', 'tile', 'pallas' or 'pallas/<pivots per launch>/<lanes>[/<warps>]', "
+                         f"got {kernel!r}") from None
     if opts.get("kernel") == "pallas" and not opts["interpret"] and not accel:
         raise InputError("kernel: 'pallas' compiles for a GPU (Triton); on a CPU use 'xla', 'tile' or 'pallas-interpret'")
     if kernel != "xla" and not slots:
