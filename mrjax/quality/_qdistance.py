@@ -510,12 +510,16 @@ def _q_batch(w, mask, U, *, max_iter, chunk, slots, kernel="xla"):
     pad = padded - size
     w = jnp.broadcast_to(w, batch + (W, 6)).reshape((size, W, 6))
     mask = jnp.broadcast_to(mask, batch + (W,)).reshape((size, W))
-    # padding problems: an empty (all-masked) wrench set, cheap and harmless
-    w = jnp.concatenate([w, jnp.zeros((pad, W, 6), w.dtype)], axis=0)
-    mask = jnp.concatenate([mask, jnp.zeros((pad, W), bool)], axis=0)
+    # padding problems: an empty (all-masked) wrench set, cheap and harmless (no copy when the batch fills its
+    # bucket, as a large power-of-two batch does)
+    if pad:
+        w = jnp.concatenate([w, jnp.zeros((pad, W, 6), w.dtype)], axis=0)
+        mask = jnp.concatenate([mask, jnp.zeros((pad, W), bool)], axis=0)
     if U.ndim > 2:
         U = jnp.broadcast_to(U, batch + (K, 6)).reshape((size, K, 6))
-        U = jnp.concatenate([U, jnp.broadcast_to(U[:1], (pad, K, 6))], axis=0) if size else jnp.zeros((pad, K, 6), U.dtype)
+        if pad:
+            U = (jnp.concatenate([U, jnp.broadcast_to(U[:1], (pad, K, 6))], axis=0) if size
+                 else jnp.zeros((pad, K, 6), U.dtype))
     out = _q_flat(w, mask, U, max_iter=max_iter, chunk=chunk, slots=min(slots, chunk), fallback=tuple(FALLBACK_DIVISORS),
                  kernel=kernel)
     return jax.tree_util.tree_map(lambda x: x[:size].reshape(batch), out)
