@@ -138,7 +138,13 @@ def run(quick: bool) -> dict:
                     info_v.q.block_until_ready()
                     return info_v
 
-                info_v = call_v()
+                try:
+                    info_v = call_v()
+                except Exception as e:  # noqa: BLE001  (a candidate kernel's failure is noted; the rest still runs)
+                    if kern != "pallas":
+                        raise
+                    notes.append(f"{dtype}, {label}: failed: {type(e).__name__}: {str(e)[:300]}")
+                    continue
                 tv = timeit(call_v, repeat=2 if quick else 3, warmup=0)
                 rows.append(
                     dict(

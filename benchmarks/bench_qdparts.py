@@ -85,8 +85,14 @@ def run(quick: bool) -> dict:
 
             same = same_as(g1_fn(*args))
             same_u = all(same_as(f(*args)) for f in (gu_fn, gu16_fn))
+            pallas_ok = on_gpu
             if on_gpu:
-                sol_pl = gp_fn(*args)
+                try:  # a candidate: its failure (e.g. a Triton lowering error) is noted, the other parts still run
+                    sol_pl = gp_fn(*args)
+                except Exception as e:  # noqa: BLE001
+                    pallas_ok = False
+                    notes.append(f"{dtype}: Pallas gauge chain failed: {type(e).__name__}: {str(e)[:300]}")
+            if pallas_ok:
                 notes.append(f"{dtype}: Pallas gauge chain: the same bases for "
                              f"{float(jnp.mean(jnp.all(sol_pl.basis == sol_g.basis, axis=-1))):.4%} of the LPs, the same "
                              f"status for {float(jnp.mean(sol_pl.status == sol_g.status)):.4%}")
@@ -105,7 +111,7 @@ def run(quick: bool) -> dict:
                 "gauge chain, 16 pivots per refill unrolled (candidate)": lambda: gu16_fn(*args).objective,
                 "d+ LP (sets not force closure)": lambda: p_fn(*args, fc).objective,
                 **({"gauge chain, Pallas tile kernel (16 pivots a launch, 8 lanes a program)": lambda: gp_fn(*args).objective,
-                    "d+ LP, Pallas tile kernel": lambda: pp_fn(*args, fc).objective} if on_gpu else {}),
+                    "d+ LP, Pallas tile kernel": lambda: pp_fn(*args, fc).objective} if pallas_ok else {}),
                 "basis verification (_chain_finish)": lambda: fin_fn(*args, sol_g, sol_p).certified,
                 "primal fallback on the sets whose bases fail verification (_fallback)":
                     lambda: fb_fn(*args, sv0).certified,
