@@ -89,9 +89,10 @@ def run(quick: bool) -> dict:
             if on_gpu:
                 try:  # a candidate: its failure (e.g. a Triton lowering error) is noted, the other parts still run
                     sol_pl = gp_fn(*args)
+                    jax.block_until_ready(pp_fn(*args, fc))  # both Pallas parts compile here, before their rows
                 except Exception as e:  # noqa: BLE001
                     pallas_ok = False
-                    notes.append(f"{dtype}: Pallas gauge chain failed: {type(e).__name__}: {str(e)[:300]}")
+                    notes.append(f"{dtype}: Pallas chain kernel failed: {type(e).__name__}: {str(e)[:300]}")
             if pallas_ok:
                 notes.append(f"{dtype}: Pallas gauge chain: the same bases for "
                              f"{float(jnp.mean(jnp.all(sol_pl.basis == sol_g.basis, axis=-1))):.4%} of the LPs, the same "
