@@ -88,7 +88,7 @@ def run(quick: bool) -> dict:
             pallas_ok = on_gpu
             if on_gpu:
                 try:  # a candidate: its failure (e.g. a Triton lowering error) is noted, the other parts still run
-                    sol_pl = gp_fn(*args)
+                    sol_pl = jax.block_until_ready(gp_fn(*args))  # a failure while it runs is caught here too
                     jax.block_until_ready(pp_fn(*args, fc))  # both Pallas parts compile here, before their rows
                 except Exception as e:  # noqa: BLE001
                     pallas_ok = False
