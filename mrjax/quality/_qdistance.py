@@ -451,7 +451,9 @@ CHAIN_KERNELS = ("xla", "tile", "pallas")
 
 def default_chain_kernel() -> str:
     """How the dual-simplex chains run: ``"xla"`` (:func:`mrjax.quality._lp._chain_step` through XLA) on every
-    backend until the Pallas kernel (:mod:`mrjax.quality._lp_tile`) is measured faster on a GPU."""
+    backend. The Pallas kernel (:mod:`mrjax.quality._lp_tile`, ``kernel="pallas"``) gives the same values and, on
+    one H100 (commit c14f324, 262,144 sets of 48 wrenches, 12-vertex Q), 1.17x the XLA chain's sets/s in float32
+    but 0.83x in float64; it is timed on that one shape only, so it is an option, not the default."""
     return "xla"
 
 
