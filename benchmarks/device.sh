@@ -3,6 +3,7 @@
 # GPU-relevant benchmarks, each under its own time limit, and copy the results
 # to $OUT (the device tool's return folder) when it is set.
 #   bash benchmarks/device.sh [name[:limit_s]...]   (default: epsilon qdistance tables coordination sim offline control kinematics)
+#   (qdkernel: the Pallas chain kernel vs the XLA chain over problem shapes, float32)
 #   MRJAX_COMMIT=<hash> names the commit in the results (the machine's copy of .git may be older)
 #   a name "pin-X" runs benchmark X pinned to one core of the host CPU (latency runs: control, coordination)
 # Carry the wheels in .whl (py3.12 manylinux, see the device README): mujoco, mujoco-core,
