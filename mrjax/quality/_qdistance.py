@@ -451,9 +451,12 @@ CHAIN_KERNELS = ("xla", "tile", "pallas")
 
 def default_chain_kernel() -> str:
     """How the dual-simplex chains run: ``"xla"`` (:func:`mrjax.quality._lp._chain_step` through XLA) on every
-    backend. The Pallas kernel (:mod:`mrjax.quality._lp_tile`, ``kernel="pallas"``) gives the same values and, on
-    one H100 (commit c14f324, 262,144 sets of 48 wrenches, 12-vertex Q), 1.17x the XLA chain's sets/s in float32
-    but 0.83x in float64; it is timed on that one shape only, so it is an option, not the default."""
+    backend. The Pallas kernel (:mod:`mrjax.quality._lp_tile`, ``kernel="pallas"``) gives the same values; on one
+    H100 (jax 0.11.2, float32; ``python -m benchmarks qdistance qdkernel``) it is 1.17-1.23x the XLA chain where the
+    gauge chain's tile (``W + 2^ceil(log2 K)`` columns, padded to a power of two) is at least 7/8 full and at most
+    128 columns wide (W = 48 or 96 wrenches with K = 12, 15 or 64), but 0.86x at W = 24 (tile 5/8 full) and
+    0.30-0.42x at W = 192 (256 columns), and 0.83x in float64. So it is an option for float32 sweeps of such shapes
+    on NVIDIA GPUs, not the default: that needs a shape rule, and the kernel is verified on jax 0.11.2 only."""
     return "xla"
 
 
