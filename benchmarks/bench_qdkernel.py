@@ -28,8 +28,9 @@ def _q_sets():
     from mrjax.quality._tasks import cross_polytope, load_task
 
     cube = 0.3 * np.array(list(itertools.product((-1.0, 1.0), repeat=6)))
+    t6 = np.asarray(load_task("T6").vertices)
     return [("12-vertex cross-polytope", 0.5 * np.asarray(cross_polytope(1.0))),
-            (f"T6 ({len(load_task('T6').vertices)} vertices)", np.asarray(load_task("T6").vertices)),
+            (f"T6 ({len(t6)} vertices)", t6),
             ("64-vertex hypercube", cube)]
 
 
@@ -40,11 +41,12 @@ def run(quick: bool) -> dict:
     candidate = "pallas" if on_gpu and not quick else "tile"
     N = 256 if quick or not on_gpu else 65536
     # (robots, contacts, edges): W = robots * contacts * edges wrenches; most informative first
-    shapes = [(2, 6, 8), (3, 8, 8), (2, 3, 4), (3, 4, 8)] if not quick else [(2, 3, 4)]
     qsets = _q_sets()
-    plan = [(s, qsets[0]) for s in shapes] + [((2, 3, 8), q) for q in qsets[1:]] + [((3, 8, 8), qsets[2])]
     if quick:
-        plan = plan[:1]
+        plan = [((2, 3, 4), qsets[0])]
+    else:
+        plan = ([(s, qsets[0]) for s in [(2, 6, 8), (3, 8, 8), (2, 3, 4), (3, 4, 8)]]
+                + [((2, 3, 8), q) for q in qsets[1:]] + [((3, 8, 8), qsets[2])])
     rng = np.random.default_rng(1)
     rows = Rows()
     notes = []

@@ -454,7 +454,7 @@ def default_chain_kernel() -> str:
     backend. The Pallas kernel (:mod:`mrjax.quality._lp_tile`, ``kernel="pallas"``) gives the same values; on one
     H100 (jax 0.11.2, float32; ``python -m benchmarks qdistance qdkernel``) it is 1.17-1.23x the XLA chain where the
     gauge chain's tile (``W + 2^ceil(log2 K)`` columns, padded to a power of two) is at least 7/8 full and at most
-    128 columns wide (W = 48 or 96 wrenches with K = 12, 15 or 64), but 0.86x at W = 24 (tile 5/8 full) and
+    128 columns wide (measured: W = 48 wrenches with K = 12, 15 or 64; W = 96 with K = 12), but 0.86x at W = 24 (tile 5/8 full) and
     0.30-0.42x at W = 192 (256 columns), and 0.83x in float64. So it is an option for float32 sweeps of such shapes
     on NVIDIA GPUs, not the default: that needs a shape rule, and the kernel is verified on jax 0.11.2 only."""
     return "xla"
